@@ -1,0 +1,48 @@
+"""jaxplace: human-aware placement of service robots, in JAX.
+
+The public face: everything a user needs is re-exported here. Plotting, the CLI and
+the MJX simulation live in their own modules and are imported only when used.
+"""
+
+from jaxplace.belief import belief_sequence, first_belief, help_weights, likelihood, prior
+from jaxplace.geodesic import (
+    components,
+    geodesic_distance,
+    heading_field,
+    shortest_path,
+    step_field,
+)
+from jaxplace.interaction import (
+    ACTIVITIES,
+    CLASSES,
+    NUM_CLASSES,
+    class_index,
+    default_help,
+    learn_interaction,
+    object_transition,
+    uniform_interaction,
+)
+from jaxplace.params import N_MAX, FieldConfig, Params
+from jaxplace.planner import (
+    Fields,
+    Model,
+    Observation,
+    Plan,
+    Scene,
+    default_model,
+    make_model,
+    make_observation,
+    make_scene,
+    plan,
+    plan_batch,
+    plan_states,
+    plan_with_utility,
+    prepare,
+    snap_index,
+    static_sizes,
+)
+from jaxplace.utility import horizon_coefficients, inverse_distance, object_weights, select_target, utility_map
+
+__version__ = "0.1.0"
+
+__all__ = [n for n in dir() if not n.startswith("_")]

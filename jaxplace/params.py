@@ -1,0 +1,48 @@
+"""Planner parameters (SPEC defaults).
+
+Two kinds, kept apart as in gymnax/jumanji:
+
+* ``Params``: a pytree of float scalars read by the planner core (likelihood,
+  observation handling). Pass it as an argument: it can be vmapped over and
+  differentiated (``jax.grad`` with respect to ``eps_a``, ``alpha_t``, ...).
+* ``FieldConfig``: what shapes the cached per-map fields (heading lookahead, snap
+  radius, ``eps_d``). Changing it means recomputing the fields with ``prepare``.
+
+``n_max`` (the belief horizon) sets array shapes and is a static argument.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import jax.numpy as jnp
+
+N_MAX = 4  # SPEC 7 default horizon
+
+
+class Params(NamedTuple):
+    """Dynamic planner parameters; each leaf a float32 scalar (or [B] when batched)."""
+
+    eps_a: float = 0.1  # rad, angle regulariser in Eq. 9
+    eps_t: float = 0.1  # s, time regulariser in Eq. 9
+    alpha_a: float = 1.0  # exponent on the angle term
+    alpha_t: float = 1.0  # exponent on the time term
+    away_angle: float = math.pi / 2  # rad, "moving away" threshold (SPEC 6)
+    f_update: float = 2.0  # Hz, observation rate
+    min_speed: float = 0.2  # m/s, speed floor (SPEC 5)
+
+    def as_arrays(self) -> Params:
+        return Params(*(jnp.asarray(x, jnp.float32) for x in self))
+
+
+class FieldConfig(NamedTuple):
+    """Settings baked into the cached fields of a map (host-side floats)."""
+
+    lookahead: float = 1.0  # m, theta_opt lookahead (0 = one step, as in the paper)
+    snap_radius: float = 1.0  # m, how far a position off the free space is snapped
+    eps_d: float | None = None  # m, utility regulariser; None = one cell (the resolution)
+
+
+PARAM_NAMES = Params._fields
+FIELD_NAMES = FieldConfig._fields

@@ -1,0 +1,225 @@
+"""The planner: one observation of a person in a known map -> where the robot waits.
+
+Data flow (paper Sec. III, SPEC 5-9), one stage per line in ``plan``:
+snap the observation -> distances and path headings to every object -> reachable
+objects and ``T`` -> likelihood and prior -> ``bel^1..bel^n_max`` -> ``w(n)`` ->
+utility map -> target.
+
+Static vs dynamic (the MJX rule): array shapes (``H, W`` of the padded grid, the
+object count ``K``, the horizon ``n_max``) and the bounds ``max_steps`` /
+``snap_cells`` are static; everything else (maps, objects, resolutions, the
+interaction model, parameters, observations) is a dynamic array, so one compiled
+function serves every scenario of one padded shape. Write for one scenario, vmap at
+the edge: ``plan_batch`` maps over scenarios, ``plan_states`` over many
+observations in one shared map.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Bool, Float, Int
+
+from jaxplace import geodesic
+from jaxplace.belief import belief_sequence, first_belief, help_weights, likelihood, prior
+from jaxplace.interaction import NUM_CLASSES, default_help, object_transition, uniform_interaction
+from jaxplace.params import N_MAX, FieldConfig, Params
+from jaxplace.utility import inverse_distance, object_weights, select_target, utility_map
+
+
+class Scene(NamedTuple):
+    """A map and its objects, padded to static sizes."""
+
+    free: Bool[Array, "H W"]  # True where a person or robot can stand
+    resolution: Float[Array, ""]  # metres per cell
+    obj_cell: Int[Array, "K 2"]  # (row, col) where a person stands to use the object
+    obj_class: Int[Array, " K"]  # class index (interaction.CLASSES)
+    obj_valid: Bool[Array, " K"]  # False for padding
+
+
+class Model(NamedTuple):
+    """Prior knowledge: the interaction model and which classes need help."""
+
+    interaction: Float[Array, "17 17"]  # I[a, b] = I(class b | class a)
+    help: Bool[Array, " 17"]  # h per class
+
+
+class Fields(NamedTuple):
+    """Per-scene caches, computed once by ``prepare`` and reused for every observation."""
+
+    dist: Float[Array, "K H W"]  # geodesic distance (m) from each object; inf unreachable
+    heading: Float[Array, "K H W"]  # theta_opt(X, j); NaN where undefined
+    inv_dist: Float[Array, "K H W"]  # 1 / (dist + eps_d); 0 where unreachable
+    label: Int[Array, "H W"]  # connected component of each free cell; -1 blocked
+    snap: Int[Array, "H W"]  # flat index of the free cell a position snaps to; -1 none
+
+
+class Observation(NamedTuple):
+    """What the robot observed of the person (and where it is itself)."""
+
+    cell: Int[Array, "2"]  # person (row, col)
+    theta: Float[Array, ""]  # torso heading, rad, index frame (SPEC 1)
+    speed: Float[Array, ""]  # m/s
+    last_object: Int[Array, ""]  # index of the last object used; -1 unknown
+    last_class: Int[Array, ""]  # class of the last object if only that is known; -1
+    robot_cell: Int[Array, "2"]  # robot (row, col); (-1, -1) if not given
+
+
+class Plan(NamedTuple):
+    """The planner's answer for one observation."""
+
+    valid: Bool[Array, ""]  # False: invalid observation; the rest is zero
+    belief: Float[Array, "N K"]  # bel^1 .. bel^n_max
+    w: Float[Array, " N"]  # w(1) .. w(n_max)
+    target: Int[Array, "2"]  # (row, col) where the robot goes
+    utility_max: Float[Array, ""]  # U at the target (0 if no help is expected)
+
+
+# --------------------------------------------------------------------------- builders
+
+
+def default_model() -> Model:
+    """Uniform interaction model and the paper's help flags."""
+    return Model(jnp.asarray(uniform_interaction(), jnp.float32), jnp.asarray(default_help()))
+
+
+def make_model(interaction=None, help=None) -> Model:
+    i = uniform_interaction() if interaction is None else np.asarray(interaction)
+    h = default_help() if help is None else np.asarray(help, bool)
+    if i.shape != (NUM_CLASSES, NUM_CLASSES) or h.shape != (NUM_CLASSES,):
+        raise ValueError("make_model: interaction must be 17x17 and help [17]")
+    return Model(jnp.asarray(i, jnp.float32), jnp.asarray(h))
+
+
+def make_scene(free, resolution, obj_cell, obj_class, obj_valid=None) -> Scene:
+    free = jnp.asarray(free, bool)
+    obj_cell = jnp.asarray(obj_cell, jnp.int32).reshape(-1, 2)
+    obj_class = jnp.asarray(obj_class, jnp.int32).reshape(-1)
+    if obj_valid is None:
+        obj_valid = jnp.ones(obj_class.shape, bool)
+    return Scene(free, jnp.asarray(resolution, jnp.float32), obj_cell, obj_class, jnp.asarray(obj_valid, bool))
+
+
+def make_observation(cell, theta, speed, last_object=-1, last_class=-1, robot_cell=None) -> Observation:
+    rc = (-1, -1) if robot_cell is None else robot_cell
+    return Observation(
+        jnp.asarray(cell, jnp.int32),
+        jnp.asarray(theta, jnp.float32),
+        jnp.asarray(speed, jnp.float32),
+        jnp.asarray(last_object, jnp.int32),
+        jnp.asarray(last_class, jnp.int32),
+        jnp.asarray(rc, jnp.int32),
+    )
+
+
+def static_sizes(config: FieldConfig, resolutions) -> dict:
+    """Static bounds for ``prepare`` from host-side resolutions (one or many)."""
+    r_min = float(np.min(np.asarray(resolutions, np.float64)))
+    return {
+        "max_steps": geodesic.max_lookahead_steps(config.lookahead, r_min),
+        "snap_cells": max(0, int(math.floor(config.snap_radius / r_min + 1e-9))),
+    }
+
+
+# --------------------------------------------------------------------------- fields
+
+
+def snap_index(
+    free: Bool[Array, "H W"], resolution: Float[Array, ""], radius: Float[Array, ""] | float, *, snap_cells: int
+) -> Int[Array, "H W"]:
+    """For every cell, the flat index of the nearest free cell within ``radius`` metres
+    (Euclidean; ties by row-major order; a free cell maps to itself); -1 if none."""
+    h, w = free.shape
+    offs = [
+        (dr * dr + dc * dc, dr, dc)
+        for dr in range(-snap_cells, snap_cells + 1)
+        for dc in range(-snap_cells, snap_cells + 1)
+    ]
+    offs.sort()  # by distance, then by row, then by column: row-major among ties
+    rows = jnp.arange(h)[:, None]
+    cols = jnp.arange(w)[None, :]
+    out = jnp.full((h, w), -1, jnp.int32)
+    r2 = (jnp.asarray(radius, jnp.float32) / resolution) ** 2 + 1e-6
+    for d2, dr, dc in reversed(offs):  # nearest last, so it wins
+        ok = geodesic._shift2d(free, dr, dc, False) & (d2 <= r2)
+        out = jnp.where(ok, (rows + dr) * w + (cols + dc), out)
+    return out
+
+
+def prepare(scene: Scene, config: FieldConfig = FieldConfig(), *, max_steps: int, snap_cells: int) -> Fields:
+    """All per-scene fields. ``max_steps`` and ``snap_cells`` come from ``static_sizes``."""
+    sources = jnp.where(scene.obj_valid[:, None], scene.obj_cell, -1)
+    cells, _ = geodesic.distance_cells(scene.free, sources)
+    dist = cells * scene.resolution
+    heading = geodesic.heading_field(dist, scene.free, scene.resolution, config.lookahead, max_steps=max_steps)
+    eps_d = scene.resolution if config.eps_d is None else jnp.asarray(config.eps_d, jnp.float32)
+    inv = inverse_distance(dist, eps_d)
+    label = geodesic.components(scene.free)
+    snap = snap_index(scene.free, scene.resolution, config.snap_radius, snap_cells=snap_cells)
+    return Fields(dist, heading, inv, label, snap)
+
+
+# --------------------------------------------------------------------------- planner
+
+
+def _snap(fields: Fields, cell: Int[Array, "2"]) -> tuple[Int[Array, "2"], Bool[Array, ""]]:
+    h, w = fields.snap.shape
+    inside = (cell[0] >= 0) & (cell[0] < h) & (cell[1] >= 0) & (cell[1] < w)
+    idx = fields.snap[jnp.clip(cell[0], 0, h - 1), jnp.clip(cell[1], 0, w - 1)]
+    ok = inside & (idx >= 0)
+    idx = jnp.maximum(idx, 0)
+    return jnp.stack([idx // w, idx % w]).astype(jnp.int32), ok
+
+
+def _plan(params: Params, scene: Scene, fields: Fields, model: Model, obs: Observation, n_max: int):
+    person, person_ok = _snap(fields, obs.cell)
+    has_robot = obs.robot_cell[0] >= 0
+    robot_snapped, robot_ok = _snap(fields, obs.robot_cell)
+    robot = jnp.where(has_robot, robot_snapped, person)
+    robot_ok = robot_ok | ~has_robot
+
+    d_h = fields.dist[:, person[0], person[1]]
+    theta_opt = fields.heading[:, person[0], person[1]]
+    reach = scene.obj_valid & jnp.isfinite(d_h) & person_ok
+    transition = object_transition(model.interaction, scene.obj_class, scene.obj_valid, reach)
+    obj_help = model.help[jnp.clip(scene.obj_class, 0, NUM_CLASSES - 1)] & scene.obj_valid
+
+    lik = likelihood(params, d_h, theta_opt, obs.theta, obs.speed, reach)
+    pri = prior(transition, model.interaction, scene.obj_class, scene.obj_valid, reach, obs.last_object, obs.last_class)
+    bel = belief_sequence(first_belief(lik, pri, reach), transition, n_max)
+    w = help_weights(bel, reach, obj_help)
+    u = utility_map(object_weights(bel, w, obj_help), fields.inv_dist)
+    candidates = scene.free & (fields.label == fields.label[robot[0], robot[1]])
+    target, umax = select_target(u, candidates, robot)
+
+    valid = person_ok & robot_ok & reach.any()
+    out = Plan(
+        valid,
+        jnp.where(valid, bel, 0.0),
+        jnp.where(valid, w, 0.0),
+        jnp.where(valid, target, -1),
+        jnp.where(valid, umax, 0.0),
+    )
+    return out, jnp.where(valid & candidates, u, 0.0)
+
+
+def plan(params: Params, scene: Scene, fields: Fields, model: Model, obs: Observation, n_max: int = N_MAX) -> Plan:
+    """Plan for one observation (pure; jit and vmap it as you need)."""
+    return _plan(params, scene, fields, model, obs, n_max)[0]
+
+
+def plan_with_utility(
+    params: Params, scene: Scene, fields: Fields, model: Model, obs: Observation, n_max: int = N_MAX
+) -> tuple[Plan, Float[Array, "H W"]]:
+    """``plan`` plus the utility map over the candidate cells (0 elsewhere)."""
+    return _plan(params, scene, fields, model, obs, n_max)
+
+
+#: Many scenarios, each with its own map, objects, model, parameters and observation.
+plan_batch = jax.vmap(plan, in_axes=(0, 0, 0, 0, 0, None))
+#: Many observations in one shared scene.
+plan_states = jax.vmap(plan, in_axes=(None, None, None, None, 0, None))
