@@ -63,7 +63,7 @@ def prior(
     m = class_counts(obj_class, obj_valid)
     cls = jnp.clip(obj_class, 0, NUM_CLASSES - 1)
     by_class = interaction[jnp.clip(last_class, 0, NUM_CLASSES - 1), cls] / jnp.maximum(m[cls], 1.0)
-    n_valid = jnp.maximum(obj_valid.sum(), 1)
+    n_valid = jnp.maximum(obj_valid.sum(), 1).astype(jnp.float32)
     unknown = jnp.where(obj_valid[:, None], transition, 0.0).sum(axis=0) / n_valid
     p = jnp.where(last_object >= 0, by_object, jnp.where(last_class >= 0, by_class, unknown))
     return jnp.where(reach, p, 0.0)
@@ -102,7 +102,7 @@ def significance_stats(
     bel: Float[Array, "N K"], reach: Bool[Array, " K"]
 ) -> tuple[Float[Array, " N"], Float[Array, " N"]]:
     """Mean and population std of each ``bel^n`` over the reachable objects."""
-    r = reach.astype(bel.dtype)
+    r = reach.astype(bel.dtype)[None, :]
     cnt = jnp.maximum(r.sum(), 1.0)
     mu = (bel * r).sum(axis=-1) / cnt
     var = (((bel - mu[:, None]) * r) ** 2).sum(axis=-1) / cnt
@@ -122,7 +122,8 @@ def help_weights(
     sig = jnp.where(sig.any(axis=-1, keepdims=True), sig, reach[None, :])
     n_sig = sig.sum(axis=-1)
     n_help = (sig & obj_help[None, :]).sum(axis=-1)
-    return jnp.where(n_sig > 0, n_help / jnp.maximum(n_sig, 1), 0.0).astype(bel.dtype)
+    ratio = n_help.astype(bel.dtype) / jnp.maximum(n_sig, 1).astype(bel.dtype)
+    return jnp.where(n_sig > 0, ratio, 0.0)
 
 
 def soft_help_weights(
@@ -136,7 +137,7 @@ def soft_help_weights(
     A small ``floor`` on every reachable object reproduces the "none significant"
     rule as ``tau -> 0``."""
     mu, sigma = significance_stats(bel, reach)
-    r = reach.astype(bel.dtype)
+    r = reach.astype(bel.dtype)[None, :]
     s = jax.nn.sigmoid((bel - (mu + sigma)[:, None]) / tau) * r + floor * r
-    h = obj_help.astype(bel.dtype)
+    h = obj_help.astype(bel.dtype)[None, :]
     return (s * h).sum(-1) / jnp.maximum(s.sum(-1), 1e-30)

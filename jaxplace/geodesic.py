@@ -24,6 +24,7 @@ import math
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.typing import ArrayLike
 from jaxtyping import Array, Bool, Float, Int
 
 SQRT2 = math.sqrt(2.0)
@@ -196,7 +197,7 @@ def relax_labels(free: Bool[Array, "H W"], init: Float[Array, "B H W"]) -> Float
 
 
 def distance_cells(
-    free: Bool[Array, "H W"], sources: Int[Array, "K 2"]
+    free: Bool[ArrayLike, "H W"], sources: Int[ArrayLike, "K 2"]
 ) -> tuple[Float[Array, "K H W"], Int[Array, ""]]:
     """Distance fields in cells from each source, and the iteration count used."""
     free = jnp.asarray(free, bool)
@@ -213,7 +214,7 @@ def distance_cells(
 
 
 def geodesic_distance(
-    free: Bool[Array, "H W"], sources: Int[Array, "K 2"], resolution: Float[Array, ""] | float
+    free: Bool[ArrayLike, "H W"], sources: Int[ArrayLike, "K 2"], resolution: Float[Array, ""] | float
 ) -> Float[Array, "K H W"]:
     """Geodesic distance in metres from each source cell ``(row, col)`` to every cell.
 
@@ -233,7 +234,7 @@ def geodesic_distance(
     return d * jnp.asarray(resolution, jnp.float32)
 
 
-def components(free: Bool[Array, "H W"]) -> Int[Array, "H W"]:
+def components(free: Bool[ArrayLike, "H W"]) -> Int[Array, "H W"]:
     """Connected-component label of every free cell (the smallest row-major index in
     its component, under the same no-corner-cutting moves); -1 for blocked cells."""
     free = jnp.asarray(free, bool)
@@ -317,17 +318,17 @@ def heading_field(
         rows = jnp.where(go, rows + nb[s_, 0], rows)
         cols = jnp.where(go, cols + nb[s_, 1], cols)
         walked = walked + jnp.where(go, step_len[s_], 0.0)
-    dr = (rows - rows0).astype(jnp.float32)
-    dc = (cols - cols0).astype(jnp.float32)
+    dr = (rows - rows0[None]).astype(jnp.float32)
+    dc = (cols - cols0[None]).astype(jnp.float32)
     defined = steps >= 0
     return jnp.where(defined, jnp.arctan2(dr, dc), jnp.nan)
 
 
 def shortest_path(
-    dist: Float[Array, "H W"],
-    free: Bool[Array, "H W"],
+    dist: Float[ArrayLike, "H W"],
+    free: Bool[ArrayLike, "H W"],
     resolution: Float[Array, ""] | float,
-    start: Int[Array, "2"],
+    start: Int[ArrayLike, "2"],
     max_len: int,
 ) -> tuple[Int[Array, "L 2"], Int[Array, ""]]:
     """Cells of the shortest path from ``start`` to the field's source, following the
@@ -341,7 +342,7 @@ def shortest_path(
         cell, n = carry
         s = steps[cell[0], cell[1]]
         nxt = jnp.where(s >= 0, cell + nb[jnp.maximum(s, 0)], cell)
-        return (nxt, n + (s >= 0)), nxt
+        return (nxt, n + (s >= 0).astype(jnp.int32)), nxt
 
-    (_, n), cells = jax.lax.scan(body, (start, jnp.array(0)), None, length=max_len)
+    (_, n), cells = jax.lax.scan(body, (start, jnp.array(0, jnp.int32)), None, length=max_len)
     return jnp.concatenate([start[None], cells]), n
