@@ -5,6 +5,7 @@ the MJX simulation live in their own modules and are imported only when used.
 """
 
 from jaxplace.belief import belief_sequence, first_belief, help_weights, likelihood, prior
+from jaxplace.candidates import Candidates, prune
 from jaxplace.geodesic import (
     components,
     geodesic_distance,

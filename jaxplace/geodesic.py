@@ -96,21 +96,59 @@ def _better(cand: tuple, cur: tuple, key) -> tuple:
     return tuple(jnp.where(take, c, x) for c, x in zip(cand, cur))
 
 
+#: "Unreached" in the packed integer state (see ``relax_distance``).
+_PACK_INF = 1 << 30
+_PACK_SHIFT = 16
+
+
+def _unreached(dtype):
+    return _PACK_INF if jnp.issubdtype(dtype, jnp.integer) else _INF
+
+
 def _moved(state: tuple, mask: Array, shift: int, offset: tuple) -> tuple:
     """State arriving from ``shift`` cells back along the row, plus the move's counts."""
-    return tuple(jnp.where(mask, _shift_lead(x, shift, _INF) + o, _INF) for x, o in zip(state, offset))
+    out = []
+    for x, o in zip(state, offset):
+        fill = _unreached(x.dtype)
+        out.append(jnp.where(mask, _shift_lead(x, shift, fill) + jnp.asarray(o, x.dtype), fill))
+    return tuple(out)
 
 
-def _row_relax(row: tuple, run_l: Array, run_r: Array, ortho: tuple, n_doubling: int, key) -> tuple:
-    """Exact relaxation of a row along itself by doubling: after the passes each cell
-    holds the best state over its whole free run, moving ``|c - c'|`` orthogonal steps.
-    ``row``: states of [W, B] (cells leading, batch minor: what XLA:CPU vectorises
-    best); runs: [W, 1]."""
-    for run, sign in ((run_l, 1), (run_r, -1)):
-        s = 1
-        for _ in range(n_doubling):
-            row = _better(_moved(row, run > s, sign * s, tuple(o * s for o in ortho)), row, key)
-            s *= 2
+#: Radix of the in-row relaxation: each level looks at offsets m * RADIX**l (m < RADIX)
+#: in both directions at once, so a row of width W takes ceil(log_RADIX(W)) levels.
+RADIX = 4
+
+
+def _row_levels(width: int) -> int:
+    levels, reach = 0, 1
+    while reach < width:
+        reach *= RADIX
+        levels += 1
+    return max(levels, 1)
+
+
+def _row_relax(row: tuple, run_l: Array, run_r: Array, ortho: tuple, n_levels: int, key) -> tuple:
+    """Exact relaxation of a row along itself: afterwards each cell holds the best
+    state over its whole free run, reached by ``|c - c'|`` orthogonal steps.
+
+    Level l relaxes every cell from the offsets ``m * RADIX**l`` (m = 1..RADIX-1) on
+    both sides, all read from the previous level's row (a single fused pass); any
+    offset below ``RADIX**n_levels`` is a sum of one digit per level, so the levels
+    together cover the whole run. ``row``: states of [W, B] (cells leading, batch
+    minor); runs: [W, 1], free cells in a row ending at / starting from each cell.
+    """
+    unit = 1
+    for _ in range(n_levels):
+        best = row
+        for m in range(1, RADIX):
+            s = m * unit
+            if s >= row[0].shape[0]:
+                break
+            step = tuple(o * s for o in ortho)
+            best = _better(_moved(row, run_l > s, s, step), best, key)
+            best = _better(_moved(row, run_r > s, -s, step), best, key)
+        row = best
+        unit *= RADIX
     return row
 
 
@@ -136,7 +174,7 @@ def _sweep(state: tuple, masks, runs, ortho: tuple, diag: tuple, n_doubling: int
         row = _row_relax(row, rl, rr, ortho, n_doubling, key)
         return row, row
 
-    init = tuple(jnp.full(x.shape[1:], _INF, x.dtype) for x in state)
+    init = tuple(jnp.full(x.shape[1:], _unreached(x.dtype), x.dtype) for x in state)
     xs = (state, vert, from_left, from_right, run_l, run_r)
     _, out = jax.lax.scan(step, init, xs, reverse=reverse)
     return out
@@ -145,14 +183,14 @@ def _sweep(state: tuple, masks, runs, ortho: tuple, diag: tuple, n_doubling: int
 def _relax(free: Bool[Array, "H W"], state: tuple, ortho: tuple, diag: tuple, key, max_iterations):
     """Relax a state of [B, H, W] arrays to its Bellman fixed point on ``free``."""
     h, w = free.shape
-    n_doubling = max(1, math.ceil(math.log2(max(w, 2))))
+    n_doubling = _row_levels(w)
     if max_iterations is None:
         max_iterations = h * w  # Bellman-Ford bound; never reached in practice
     down = _masks(free, _shift2d(free, -1, 0, False))
     up = _masks(free, _shift2d(free, 1, 0, False))
     run_l, run_r = _run_lengths(free)
     runs = (run_l[..., None], run_r[..., None])
-    state = tuple(jnp.transpose(jnp.where(free[None], x, _INF), (1, 2, 0)) for x in state)
+    state = tuple(jnp.transpose(jnp.where(free[None], x, _unreached(x.dtype)), (1, 2, 0)) for x in state)
 
     def body(carry):
         st, _, it = carry
@@ -172,17 +210,41 @@ def _length(state: tuple) -> Array:
     return ortho_steps + diag_steps * jnp.float32(SQRT2)
 
 
+def _packed_length(state: tuple) -> Array:
+    (p,) = state
+    ortho_steps = (p >> _PACK_SHIFT).astype(jnp.float32)
+    diag_steps = (p & ((1 << _PACK_SHIFT) - 1)).astype(jnp.float32)
+    return jnp.where(p >= _PACK_INF, _INF, ortho_steps + diag_steps * jnp.float32(SQRT2))
+
+
+#: Grids up to this many cells use the packed one-array state (paths there have
+#: fewer than 2**14 orthogonal and 2**16 diagonal steps); larger ones carry two arrays.
+PACKED_MAX_CELLS = 128 * 128
+
+
 def relax_distance(
-    free: Bool[Array, "H W"], init: Float[Array, "B H W"], max_iterations: int | None = None
+    free: Bool[Array, "H W"],
+    init: Float[Array, "B H W"],
+    max_iterations: int | None = None,
+    packed: bool | None = None,
 ) -> tuple[Float[Array, "B H W"], Int[Array, ""]]:
     """Distance transform in cells of ``init`` (0 at sources, ``inf`` elsewhere).
 
     Each cell carries the counts of orthogonal and diagonal steps of its best path,
-    both exact integers in float32, so a length ``a + b*sqrt(2)`` is rounded once
-    rather than accumulating a rounding error at every relaxation.
+    exact integers, so a length ``a + b*sqrt(2)`` is rounded once rather than
+    accumulating a rounding error at every relaxation. On grids of at most
+    ``PACKED_MAX_CELLS`` cells both counts share one int32 (``a << 16 | b``), which
+    halves the memory traffic; larger grids keep two float32 arrays.
     Returns the field and the number of iterations (down+up sweep pairs) used.
     """
     init = jnp.asarray(init, jnp.float32)
+    h, w = free.shape
+    if packed is None:
+        packed = h * w <= PACKED_MAX_CELLS
+    if packed:
+        p0 = jnp.where(init == 0, 0, _PACK_INF).astype(jnp.int32)
+        state, iterations = _relax(free, (p0,), (1 << _PACK_SHIFT,), (1,), _packed_length, max_iterations)
+        return _packed_length(state), iterations
     state, iterations = _relax(free, (init, init), (1.0, 0.0), (0.0, 1.0), _length, max_iterations)
     return _length(state), iterations
 

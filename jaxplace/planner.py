@@ -26,6 +26,7 @@ from jaxtyping import Array, Bool, Float, Int
 
 from jaxplace import geodesic
 from jaxplace.belief import belief_sequence, first_belief, help_weights, likelihood, prior
+from jaxplace.candidates import Candidates, select_candidate
 from jaxplace.interaction import NUM_CLASSES, default_help, object_transition, uniform_interaction
 from jaxplace.params import N_MAX, FieldConfig, Params
 from jaxplace.utility import inverse_distance, object_weights, select_target, utility_map
@@ -175,7 +176,16 @@ def _snap(fields: Fields, cell: Int[Array, "2"]) -> tuple[Int[Array, "2"], Bool[
     return jnp.stack([idx // w, idx % w]).astype(jnp.int32), ok
 
 
-def _plan(params: Params, scene: Scene, fields: Fields, model: Model, obs: Observation, n_max: int):
+def _plan(
+    params: Params,
+    scene: Scene,
+    fields: Fields,
+    model: Model,
+    obs: Observation,
+    n_max: int,
+    candidates: Candidates | None = None,
+    with_map: bool = True,
+):
     person, person_ok = _snap(fields, obs.cell)
     has_robot = obs.robot_cell[0] >= 0
     robot_snapped, robot_ok = _snap(fields, obs.robot_cell)
@@ -192,9 +202,14 @@ def _plan(params: Params, scene: Scene, fields: Fields, model: Model, obs: Obser
     pri = prior(transition, model.interaction, scene.obj_class, scene.obj_valid, reach, obs.last_object, obs.last_class)
     bel = belief_sequence(first_belief(lik, pri, reach), transition, n_max)
     w = help_weights(bel, reach, obj_help)
-    u = utility_map(object_weights(bel, w, obj_help), fields.inv_dist)
-    candidates = scene.free & (fields.label == fields.label[robot[0], robot[1]])
-    target, umax = select_target(u, candidates, robot)
+    a = object_weights(bel, w, obj_help)
+    if candidates is None or with_map:
+        u = utility_map(a, fields.inv_dist)
+        in_reach = scene.free & (fields.label == fields.label[robot[0], robot[1]])
+    if candidates is None:
+        target, umax = select_target(u, in_reach, robot)
+    else:
+        target, umax = select_candidate(a, candidates, fields.label, robot)
 
     valid = person_ok & robot_ok & reach.any()
     out = Plan(
@@ -204,12 +219,26 @@ def _plan(params: Params, scene: Scene, fields: Fields, model: Model, obs: Obser
         jnp.where(valid, target, -1),
         jnp.where(valid, umax, 0.0),
     )
-    return out, jnp.where(valid & candidates, u, 0.0)
+    if not with_map:
+        return out, None
+    return out, jnp.where(valid & in_reach, u, 0.0)
 
 
-def plan(params: Params, scene: Scene, fields: Fields, model: Model, obs: Observation, n_max: int = N_MAX) -> Plan:
-    """Plan for one observation (pure; jit and vmap it as you need)."""
-    return _plan(params, scene, fields, model, obs, n_max)[0]
+def plan(
+    params: Params,
+    scene: Scene,
+    fields: Fields,
+    model: Model,
+    obs: Observation,
+    n_max: int = N_MAX,
+    candidates: Candidates | None = None,
+) -> Plan:
+    """Plan for one observation (pure; jit and vmap it as you need).
+
+    ``candidates`` (from ``jaxplace.candidates.prune``) restricts the utility to the
+    cells that can be the target: the same answer, much faster on a shared map.
+    """
+    return _plan(params, scene, fields, model, obs, n_max, candidates, with_map=False)[0]
 
 
 def plan_with_utility(
@@ -220,6 +249,6 @@ def plan_with_utility(
 
 
 #: Many scenarios, each with its own map, objects, model, parameters and observation.
-plan_batch = jax.vmap(plan, in_axes=(0, 0, 0, 0, 0, None))
-#: Many observations in one shared scene.
-plan_states = jax.vmap(plan, in_axes=(None, None, None, None, 0, None))
+plan_batch = jax.vmap(plan, in_axes=(0, 0, 0, 0, 0, None, 0))
+#: Many observations in one shared scene (pass ``candidates`` for the fast path).
+plan_states = jax.vmap(plan, in_axes=(None, None, None, None, 0, None, None))
