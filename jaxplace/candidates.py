@@ -40,7 +40,8 @@ class Candidates(NamedTuple):
     """Cells that can be the target, in row-major order, padded with -1."""
 
     index: Int[Array, " P"]  # flat cell index; -1 for padding
-    inv_dist: Float[Array, "K P"]  # 1 / (d_j + eps_d) at those cells; 0 for padding
+    obj: Int[Array, " Kh"]  # the helpable objects (only they enter U); -1 for padding
+    inv_dist: Float[Array, "Kh P"]  # 1 / (d_j + eps_d) of those objects at those cells; 0 padding
 
 
 def _keep_mask(inv_dist: Float[Array, "K H W"], free: Bool[Array, "H W"], label: Int[Array, "H W"], helpable: Bool[Array, " K"]) -> Bool[Array, " HW"]:
@@ -96,9 +97,12 @@ def prune(scene, fields, model, *, size: int | None = None) -> Candidates:
     padded = np.full(p, -1, np.int32)
     padded[: len(idx)] = idx
     k = fields.inv_dist.shape[0]
-    inv = np.asarray(fields.inv_dist).reshape(k, -1)
-    inv_c = np.where(padded[None, :] >= 0, inv[:, np.maximum(padded, 0)], 0.0).astype(np.float32)
-    return Candidates(jnp.asarray(padded), jnp.asarray(inv_c))
+    obj = np.flatnonzero(helpable).astype(np.int32)
+    if obj.size == 0:
+        obj = np.array([-1], np.int32)
+    inv = np.asarray(fields.inv_dist).reshape(k, -1)[np.maximum(obj, 0)]
+    inv_c = np.where((padded[None, :] >= 0) & (obj[:, None] >= 0), inv[:, np.maximum(padded, 0)], 0.0)
+    return Candidates(jnp.asarray(padded), jnp.asarray(obj), jnp.asarray(inv_c.astype(np.float32)))
 
 
 def select_candidate(
@@ -110,7 +114,8 @@ def select_candidate(
     """``utility.select_target`` over the pruned candidates only (same tie rule:
     the candidates are in row-major order and ``argmax`` takes the first)."""
     h, w = label.shape
-    u = jnp.dot(a, cand.inv_dist, precision=jax.lax.Precision.HIGHEST)  # [P]
+    a_h = jnp.where(cand.obj >= 0, a[jnp.maximum(cand.obj, 0)], 0.0)
+    u = jnp.dot(a_h, cand.inv_dist, precision=jax.lax.Precision.HIGHEST)  # [P]
     flat_lab = label.reshape(-1)
     ok = (cand.index >= 0) & (flat_lab[jnp.maximum(cand.index, 0)] == label[robot[0], robot[1]])
     masked = jnp.where(ok, u, -jnp.inf)

@@ -114,20 +114,23 @@ def _moved(state: tuple, mask: Array, shift: int, offset: tuple) -> tuple:
     return tuple(out)
 
 
-#: Radix of the in-row relaxation: each level looks at offsets m * RADIX**l (m < RADIX)
-#: in both directions at once, so a row of width W takes ceil(log_RADIX(W)) levels.
+#: Radix of the in-row relaxation: each level looks at offsets m * radix**l (m < radix)
+#: in both directions at once, so a row of width W takes ceil(log_radix(W)) levels.
+#: Measured (experiments/tune_geodesic.py, BENCHMARKS.md): 4 for the two-array state,
+#: 2 for the packed one.
 RADIX = 4
+RADIX_PACKED = 2
 
 
-def _row_levels(width: int) -> int:
+def _row_levels(width: int, radix: int) -> int:
     levels, reach = 0, 1
     while reach < width:
-        reach *= RADIX
+        reach *= radix
         levels += 1
     return max(levels, 1)
 
 
-def _row_relax(row: tuple, run_l: Array, run_r: Array, ortho: tuple, n_levels: int, key) -> tuple:
+def _row_relax(row: tuple, run_l: Array, run_r: Array, ortho: tuple, n_levels: tuple, key) -> tuple:
     """Exact relaxation of a row along itself: afterwards each cell holds the best
     state over its whole free run, reached by ``|c - c'|`` orthogonal steps.
 
@@ -137,10 +140,11 @@ def _row_relax(row: tuple, run_l: Array, run_r: Array, ortho: tuple, n_levels: i
     together cover the whole run. ``row``: states of [W, B] (cells leading, batch
     minor); runs: [W, 1], free cells in a row ending at / starting from each cell.
     """
+    n_levels, radix = n_levels
     unit = 1
     for _ in range(n_levels):
         best = row
-        for m in range(1, RADIX):
+        for m in range(1, radix):
             s = m * unit
             if s >= row[0].shape[0]:
                 break
@@ -148,7 +152,7 @@ def _row_relax(row: tuple, run_l: Array, run_r: Array, ortho: tuple, n_levels: i
             best = _better(_moved(row, run_l > s, s, step), best, key)
             best = _better(_moved(row, run_r > s, -s, step), best, key)
         row = best
-        unit *= RADIX
+        unit *= radix
     return row
 
 
@@ -180,22 +184,40 @@ def _sweep(state: tuple, masks, runs, ortho: tuple, diag: tuple, n_doubling: int
     return out
 
 
-def _relax(free: Bool[Array, "H W"], state: tuple, ortho: tuple, diag: tuple, key, max_iterations):
-    """Relax a state of [B, H, W] arrays to its Bellman fixed point on ``free``."""
-    h, w = free.shape
-    n_doubling = _row_levels(w)
-    if max_iterations is None:
-        max_iterations = h * w  # Bellman-Ford bound; never reached in practice
+#: Relaxation schedule: "rows" = one iteration is a down and an up sweep over the
+#: rows; "rows+cols" adds a right and a left sweep over the columns, which settles
+#: paths that are monotone in either axis per iteration.
+SCHEDULE = "rows"
+
+
+def _sweep_pair(free: Bool[Array, "H W"], radix: int):
+    """Masks and run lengths for the down and up sweeps over the rows of ``free``."""
     down = _masks(free, _shift2d(free, -1, 0, False))
     up = _masks(free, _shift2d(free, 1, 0, False))
     run_l, run_r = _run_lengths(free)
-    runs = (run_l[..., None], run_r[..., None])
+    return down, up, (run_l[..., None], run_r[..., None]), (_row_levels(free.shape[1], radix), radix)
+
+
+def _relax(free: Bool[Array, "H W"], state: tuple, ortho: tuple, diag: tuple, key, max_iterations):
+    """Relax a state of [B, H, W] arrays to its Bellman fixed point on ``free``."""
+    h, w = free.shape
+    if max_iterations is None:
+        max_iterations = h * w  # Bellman-Ford bound; never reached in practice
+    radix = RADIX_PACKED if state[0].dtype == jnp.int32 else RADIX
+    rows = _sweep_pair(free, radix)
+    cols = _sweep_pair(free.T, radix) if SCHEDULE == "rows+cols" else None
     state = tuple(jnp.transpose(jnp.where(free[None], x, _unreached(x.dtype)), (1, 2, 0)) for x in state)
+
+    def both(st, plan):
+        down, up, runs, levels = plan
+        st = _sweep(st, down, runs, ortho, diag, levels, key, reverse=False)
+        return _sweep(st, up, runs, ortho, diag, levels, key, reverse=True)
 
     def body(carry):
         st, _, it = carry
-        new = _sweep(st, down, runs, ortho, diag, n_doubling, key, reverse=False)
-        new = _sweep(new, up, runs, ortho, diag, n_doubling, key, reverse=True)
+        new = both(st, rows)
+        if cols is not None:
+            new = tuple(jnp.transpose(x, (1, 0, 2)) for x in both(tuple(jnp.transpose(x, (1, 0, 2)) for x in new), cols))
         return new, jnp.any(key(new) < key(st)), it + 1
 
     def cond(carry):
