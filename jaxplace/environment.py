@@ -107,6 +107,8 @@ def load_map_file(path: Path, where: Where) -> np.ndarray:
         text = Path(path).read_text()
     except OSError as e:
         raise where.error(f"cannot read map file {str(path)!r}: {e.strerror}") from None
+    except UnicodeDecodeError:
+        raise where.error(f"map file {str(path)!r} is not a text file") from None
     lines = text.splitlines()
     if lines and lines[0].startswith("type"):
         try:

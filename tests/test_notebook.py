@@ -1,0 +1,63 @@
+"""The quickstart notebook runs top to bottom without an error.
+
+The kernel is this test's own interpreter (``sys.executable``, through a kernel spec
+written to a temporary Jupyter path), with the repository on its ``PYTHONPATH``, so
+the notebook sees the same jaxplace whether it is installed or not.
+"""
+
+import json
+import os
+import sys
+from pathlib import Path
+
+import nbformat
+from nbclient import NotebookClient
+
+ROOT = Path(__file__).resolve().parents[1]
+NOTEBOOK = ROOT / "notebooks" / "01_quickstart.ipynb"
+
+
+def _kernel_spec(tmp_path: Path) -> tuple[str, Path]:
+    name = "jaxplace-test"
+    spec_dir = tmp_path / "jupyter" / "kernels" / name
+    spec_dir.mkdir(parents=True)
+    env = {
+        "PYTHONPATH": os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH", "")) if p),
+        "JAX_PLATFORMS": "cpu",
+    }
+    spec = {
+        "argv": [sys.executable, "-m", "ipykernel_launcher", "-f", "{connection_file}"],
+        "display_name": "jaxplace test kernel",
+        "language": "python",
+        "env": env,
+    }
+    (spec_dir / "kernel.json").write_text(json.dumps(spec))
+    return name, tmp_path / "jupyter"
+
+
+def test_notebook_is_saved_without_outputs():
+    nb = nbformat.read(NOTEBOOK, as_version=4)
+    code = [c for c in nb.cells if c.cell_type == "code"]
+    assert code, "the notebook has no code cells"
+    assert all(not c.outputs and c.execution_count is None for c in code)
+
+
+def test_quickstart_notebook_executes(tmp_path, monkeypatch):
+    name, jupyter_path = _kernel_spec(tmp_path)
+    monkeypatch.setenv("JUPYTER_PATH", str(jupyter_path))
+    nb = nbformat.read(NOTEBOOK, as_version=4)
+    client = NotebookClient(
+        nb,
+        kernel_name=name,
+        timeout=240,
+        allow_errors=False,
+        resources={"metadata": {"path": str(tmp_path)}},
+    )
+    client.execute()  # raises CellExecutionError on the first failing cell
+    errors = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs if o.output_type == "error"]
+    assert not errors
+    outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs]
+    images = [o for o in outputs if o.output_type == "display_data" and "image/png" in o.get("data", {})]
+    text = "".join(o.get("text", "") for o in outputs if o.output_type == "stream")
+    assert "apartment" in text and "observations in one call" in text
+    assert len(images) >= 2, "expected the environment and the plan figures"
