@@ -69,9 +69,7 @@ def prior(
     return jnp.where(reach, p, 0.0)
 
 
-def first_belief(
-    lik: Float[Array, " K"], prior_: Float[Array, " K"], reach: Bool[Array, " K"]
-) -> Float[Array, " K"]:
+def first_belief(lik: Float[Array, " K"], prior_: Float[Array, " K"], reach: Bool[Array, " K"]) -> Float[Array, " K"]:
     """``bel^1 = normalise(P(S|o) * prior)`` with SPEC 7's fallbacks (prior over the
     reachable objects, then uniform over them; all zero if none is reachable)."""
     post, mass = _normalise(lik * prior_)
@@ -80,9 +78,7 @@ def first_belief(
     return jnp.where(mass > 0, post, jnp.where(pmass > 0, pri, uni))
 
 
-def belief_sequence(
-    bel1: Float[Array, " K"], transition: Float[Array, "K K"], n_max: int
-) -> Float[Array, "N K"]:
+def belief_sequence(bel1: Float[Array, " K"], transition: Float[Array, "K K"], n_max: int) -> Float[Array, "N K"]:
     """``bel^1 .. bel^n_max`` with ``bel^n = bel^(n-1) @ T`` (Eq. 4)."""
 
     def step(b, _):
@@ -109,16 +105,22 @@ def significance_stats(
     return mu, _safe_sqrt(var)
 
 
-def help_weights(
-    bel: Float[Array, "N K"], reach: Bool[Array, " K"], obj_help: Bool[Array, " K"]
-) -> Float[Array, " N"]:
+#: Relative margin of the significance test (float32 rounding of ``mu + sigma``).
+SIGNIFICANCE_RTOL = 1e-5
+
+
+def help_weights(bel: Float[Array, "N K"], reach: Bool[Array, " K"], obj_help: Bool[Array, " K"]) -> Float[Array, " N"]:
     """``w(n)``: share of helpable objects among the significantly likely ones (SPEC 8).
 
     Significant: ``bel^n_j > mu_n + sigma_n`` over reachable objects; if none is, all
     reachable objects count. 0 where no object is reachable.
     """
     mu, sigma = significance_stats(bel, reach)
-    sig = reach[None, :] & (bel > (mu + sigma)[:, None])
+    # Exact ties at the threshold are structural (with two reachable objects the
+    # larger belief *is* mu + sigma; likewise any two-valued belief with equal
+    # counts), and float32 rounding would put them on either side. A relative
+    # margin makes them not significant, as in exact arithmetic.
+    sig = reach[None, :] & (bel > ((mu + sigma) * (1.0 + SIGNIFICANCE_RTOL))[:, None])
     sig = jnp.where(sig.any(axis=-1, keepdims=True), sig, reach[None, :])
     n_sig = sig.sum(axis=-1)
     n_help = (sig & obj_help[None, :]).sum(axis=-1)

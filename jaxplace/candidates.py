@@ -16,6 +16,18 @@ left is a Pareto front, typically a few hundred of several thousand cells, so
 evaluating ``U`` only there is much cheaper and picks the same target (up to float
 rounding in exact ties).
 
+A second, stronger rule then removes X when a *convex combination* of other cells
+of its component beats it strictly in every object reachable there:
+``sum_Y lam_Y g(Y) > g(X)``. Then for every ``a >= 0`` with any help expected,
+``U(X) < sum_Y lam_Y U(Y) <= max_Y U(Y)``, so X is never a maximiser; the first
+maximiser of every ``a`` survives whatever else is removed. The weights ``lam`` are
+found by playing the matrix game ``min_j max_Y g_j(Y) - g_j(X)`` with multiplicative
+weights for j and best responses for Y (``HULL_ROUNDS`` rounds, Y among the
+``HULL_SUPPORT`` strongest cells); a cell is removed only if the average of the best
+responses verifiably dominates it, so an unconverged game can only keep a cell, never
+wrongly remove one. On apartment maps this leaves a few dozen cells (the objects and
+a few cells beside clusters of them).
+
 The pruning costs ``O(F^2 K)`` for F free cells: done once per map (and per help
 flags and ``eps_d``), on maps of up to ``MAX_PRUNE_CELLS`` cells; larger maps keep
 every free cell as a candidate.
@@ -33,6 +45,8 @@ from jaxtyping import Array, Bool, Float, Int
 from jaxplace.interaction import NUM_CLASSES
 
 MAX_PRUNE_CELLS = 128 * 128
+HULL_ROUNDS = 256
+HULL_SUPPORT = 128
 _BLOCK = 256
 
 
@@ -44,7 +58,9 @@ class Candidates(NamedTuple):
     inv_dist: Float[Array, "Kh P"]  # 1 / (d_j + eps_d) of those objects at those cells; 0 padding
 
 
-def _keep_mask(inv_dist: Float[Array, "K H W"], free: Bool[Array, "H W"], label: Int[Array, "H W"], helpable: Bool[Array, " K"]) -> Bool[Array, " HW"]:
+def _keep_mask(
+    inv_dist: Float[Array, "K H W"], free: Bool[Array, "H W"], label: Int[Array, "H W"], helpable: Bool[Array, " K"]
+) -> Bool[Array, " HW"]:
     k, h, w = inv_dist.shape
     g = jnp.where(helpable[:, None], inv_dist.reshape(k, h * w), 0.0).T  # [HW, K]
     lab = jnp.where(free, label, -1).reshape(-1)
@@ -73,34 +89,79 @@ def _keep_mask(inv_dist: Float[Array, "K H W"], free: Bool[Array, "H W"], label:
 _keep_mask_jit = jax.jit(_keep_mask)
 
 
+def _hull_keep(
+    g: Float[Array, "P K"], lab: Int[Array, " P"], support: Int[Array, " S"], rounds: int
+) -> Bool[Array, " P"]:
+    """False where a convex combination of support cells of the same component
+    strictly beats the cell in every object with ``g > 0`` there (see module doc)."""
+    gs = g[support]  # [S, K]
+    ls = lab[support]
+
+    def one(gx, lx, ix):
+        rel = gx > 0  # objects reachable in this component
+        m = gs - gx[None, :]  # [S, K] how much each support cell beats X per object
+        ok_y = (ls == lx) & (support != ix)
+        scale = jnp.maximum(jnp.max(jnp.abs(jnp.where(rel[None, :], m, 0.0))), 1e-12)
+        eta = jnp.sqrt(8.0 * jnp.log(jnp.maximum(rel.sum(), 2).astype(jnp.float32)) / rounds) / scale
+
+        def step(carry, _):
+            cum, total = carry  # cumulative payoff per object; sum of chosen rows
+            logits = jnp.where(rel, -eta * cum, -jnp.inf)
+            a = jax.nn.softmax(logits - jnp.max(logits))
+            score = jnp.where(ok_y, m @ a, -jnp.inf)
+            y = jnp.argmax(score)
+            row = m[y]
+            return (cum + row, total + row), None
+
+        zeros = jnp.zeros_like(gx)
+        (_, total), _ = jax.lax.scan(step, (zeros, zeros), None, length=rounds)
+        dominated = jnp.all(jnp.where(rel, total > 0, True)) & rel.any() & ok_y.any()
+        return ~dominated
+
+    return jax.vmap(one)(g, lab, jnp.arange(g.shape[0]))
+
+
+_hull_keep_jit = jax.jit(_hull_keep, static_argnames="rounds")
+
+
 def helpable_objects(obj_class, obj_valid, help_by_class) -> np.ndarray:
     cls = np.clip(np.asarray(obj_class), 0, NUM_CLASSES - 1)
     return np.asarray(help_by_class)[cls] & np.asarray(obj_valid)
 
 
-def prune(scene, fields, model, *, size: int | None = None) -> Candidates:
+def prune(scene, fields, model, *, size: int | None = None, hull: bool = True) -> Candidates:
     """Candidate cells for one scene (host call: it syncs to size the result).
 
     ``size``: pad to this many cells (must hold them all); default: the count
-    rounded up to a multiple of 128, so similar maps share compiled shapes.
+    rounded up to a multiple of 32, so similar maps share compiled shapes.
+    ``hull``: also apply the convex-combination rule (default).
     """
     free = np.asarray(scene.free)
     helpable = helpable_objects(scene.obj_class, scene.obj_valid, model.help)
+    k = fields.inv_dist.shape[0]
+    inv_all = np.asarray(fields.inv_dist).reshape(k, -1)
     if free.size <= MAX_PRUNE_CELLS:
         keep = np.asarray(_keep_mask_jit(fields.inv_dist, scene.free, fields.label, jnp.asarray(helpable)))
+        idx = np.flatnonzero(keep).astype(np.int32)
+        if hull and len(idx) > 1 and helpable.any():
+            g = np.where(helpable[:, None], inv_all[:, idx], 0.0).T.astype(np.float32)  # [P, K]
+            lab = np.asarray(fields.label).reshape(-1)[idx]
+            support = np.argsort(-g.sum(axis=1), kind="stable")[: min(HULL_SUPPORT, len(idx))]
+            kept = np.asarray(
+                _hull_keep_jit(jnp.asarray(g), jnp.asarray(lab), jnp.asarray(support.astype(np.int32)), HULL_ROUNDS)
+            )
+            idx = idx[kept]
     else:
-        keep = free.reshape(-1).copy()
-    idx = np.flatnonzero(keep).astype(np.int32)
-    p = size if size is not None else max(128, int(np.ceil(len(idx) / 128.0)) * 128)
+        idx = np.flatnonzero(free.reshape(-1)).astype(np.int32)
+    p = size if size is not None else max(32, int(np.ceil(len(idx) / 32.0)) * 32)
     if len(idx) > p:
         raise ValueError(f"prune: {len(idx)} candidate cells do not fit size={p}")
     padded = np.full(p, -1, np.int32)
     padded[: len(idx)] = idx
-    k = fields.inv_dist.shape[0]
     obj = np.flatnonzero(helpable).astype(np.int32)
     if obj.size == 0:
         obj = np.array([-1], np.int32)
-    inv = np.asarray(fields.inv_dist).reshape(k, -1)[np.maximum(obj, 0)]
+    inv = inv_all[np.maximum(obj, 0)]
     inv_c = np.where((padded[None, :] >= 0) & (obj[:, None] >= 0), inv[:, np.maximum(padded, 0)], 0.0)
     return Candidates(jnp.asarray(padded), jnp.asarray(obj), jnp.asarray(inv_c.astype(np.float32)))
 

@@ -57,9 +57,7 @@ class Environment:
             "map": ["".join("." if f else "#" for f in row) for row in self.free],
             "objects": [
                 {"class": CLASSES[int(c)], "cell": [int(r), int(q)], **({"name": n} if n else {})}
-                for (r, q), c, n in zip(
-                    self.obj_cell, self.obj_class, self.obj_name or [""] * self.num_objects
-                )
+                for (r, q), c, n in zip(self.obj_cell, self.obj_class, self.obj_name or [""] * self.num_objects)
             ],
         }
 
@@ -125,11 +123,7 @@ def load_map_file(path: Path, where: Where) -> np.ndarray:
 
 
 def parse_cell(x, where: Where, shape: tuple[int, int]) -> tuple[int, int]:
-    if (
-        not isinstance(x, list)
-        or len(x) != 2
-        or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in x)
-    ):
+    if not isinstance(x, list) or len(x) != 2 or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in x):
         raise where.error(f"must be [row, col], got {json.dumps(x)}")
     if any(not math.isfinite(v) or v != int(v) for v in x):
         raise where.error(f"must be integers, got {json.dumps(x)}")

@@ -30,9 +30,7 @@ from jaxtyping import Array, Bool, Float, Int
 SQRT2 = math.sqrt(2.0)
 
 #: Neighbour order used wherever a tie is broken (SPEC section 1): E, SE, S, SW, W, NW, N, NE.
-NEIGHBOURS = np.array(
-    [(0, 1), (1, 1), (1, 0), (1, -1), (0, -1), (-1, -1), (-1, 0), (-1, 1)], dtype=np.int32
-)
+NEIGHBOURS = np.array([(0, 1), (1, 1), (1, 0), (1, -1), (0, -1), (-1, -1), (-1, 0), (-1, 1)], dtype=np.int32)
 #: Step length of each neighbour move, in cells.
 STEP_CELLS = np.array([1.0, SQRT2, 1.0, SQRT2, 1.0, SQRT2, 1.0, SQRT2], dtype=np.float32)
 
@@ -165,7 +163,7 @@ def _masks(free: Bool[Array, "H W"], prev_free: Bool[Array, "H W"]):
     return vert[..., None], from_left[..., None], from_right[..., None]
 
 
-def _sweep(state: tuple, masks, runs, ortho: tuple, diag: tuple, n_doubling: int, key, reverse: bool):
+def _sweep(state: tuple, masks, runs, ortho: tuple, diag: tuple, n_doubling: tuple, key, reverse: bool):
     """One pass over the rows. States: [H, W, B] (rows leading, batch minor)."""
     vert, from_left, from_right = masks
     run_l, run_r = runs
@@ -217,7 +215,9 @@ def _relax(free: Bool[Array, "H W"], state: tuple, ortho: tuple, diag: tuple, ke
         st, _, it = carry
         new = both(st, rows)
         if cols is not None:
-            new = tuple(jnp.transpose(x, (1, 0, 2)) for x in both(tuple(jnp.transpose(x, (1, 0, 2)) for x in new), cols))
+            new = tuple(
+                jnp.transpose(x, (1, 0, 2)) for x in both(tuple(jnp.transpose(x, (1, 0, 2)) for x in new), cols)
+            )
         return new, jnp.any(key(new) < key(st)), it + 1
 
     def cond(carry):

@@ -49,9 +49,7 @@ def class_index(name: str) -> int:
         raise KeyError(f"unknown class {name!r}; known classes: {', '.join(CLASSES)}") from None
 
 
-def learn_interaction(
-    sequences: Iterable[Sequence[str]], alpha: float = 1.0
-) -> np.ndarray:
+def learn_interaction(sequences: Iterable[Sequence[str]], alpha: float = 1.0) -> np.ndarray:
     """``I`` from sequences of class names: consecutive pairs counted, pseudo-count
     ``alpha`` added to every entry, rows normalised (SPEC 4). Float64 [17, 17]."""
     counts = np.zeros((NUM_CLASSES, NUM_CLASSES), np.float64)
@@ -123,7 +121,5 @@ def check_interaction(matrix, *, atol: float = 1e-4) -> np.ndarray:
         raise ValueError("has negative entries")
     bad = np.flatnonzero(np.abs(m.sum(axis=1) - 1.0) > atol)
     if bad.size:
-        raise ValueError(
-            f"row {int(bad[0])} ({CLASSES[bad[0]]}) sums to {m[bad[0]].sum():.6g}, not 1"
-        )
+        raise ValueError(f"row {int(bad[0])} ({CLASSES[bad[0]]}) sums to {m[bad[0]].sum():.6g}, not 1")
     return m

@@ -13,9 +13,7 @@ def horizon_coefficients(w: Float[Array, " N"]) -> Float[Array, " N"]:
     return w * jnp.concatenate([jnp.ones((1,), w.dtype), keep[:-1]])
 
 
-def object_weights(
-    bel: Float[Array, "N K"], w: Float[Array, " N"], obj_help: Bool[Array, " K"]
-) -> Float[Array, " K"]:
+def object_weights(bel: Float[Array, "N K"], w: Float[Array, " N"], obj_help: Bool[Array, " K"]) -> Float[Array, " K"]:
     """``a_j = sum_n c_n bel^n_j h_j``, so that ``U(X) = sum_j a_j / (d_j(X) + eps_d)``."""
     c = horizon_coefficients(w)
     return (c[:, None] * bel).sum(axis=0) * obj_help.astype(bel.dtype)
