@@ -1,0 +1,190 @@
+"""The ``jaxplace`` command line.
+
+``jaxplace plan FILE [--out OUT]``: plan every scenario of a scenario file (see
+``jaxplace.scenario``) in one batched call; JSON ``{"results": [...]}`` to OUT or
+stdout. ``jaxplace demo [--out PNG]``: the built-in demo figure. ``jaxplace evaluate``:
+the closed-loop comparison of the paper's Table I (``jaxplace.evaluate``).
+
+Bad input prints one line ``jaxplace: error: ...`` on stderr and exits with status
+2, without a traceback and without leaving an output file. The command prints
+nothing but its own output: JAX's start-up warnings are silenced before any backend
+starts, the planner is imported only after the arguments are parsed, and ``plan``
+never imports matplotlib or MuJoCo.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import logging
+import os
+import secrets
+import sys
+from pathlib import Path
+
+PROG = "jaxplace"
+EXIT_USAGE = 2
+
+
+class UsageError(Exception):
+    """A command-line or input error: printed as one line, exit status 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, no usage block
+        raise UsageError(message)
+
+
+class _Version(argparse.Action):
+    """``--version``, read from the package when asked for."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS, help=None):
+        super().__init__(option_strings, dest=dest, default=default, nargs=0, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        from jaxplace import __version__
+
+        print(f"{PROG} {__version__}")
+        parser.exit()
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog=PROG, description="Human-aware placement of service robots (RO-MAN 2020), in JAX.")
+    parser.add_argument("--version", action=_Version, help="print the version and exit")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    p = sub.add_parser("plan", help="plan every scenario of a scenario file (JSON) in one batch")
+    p.add_argument("file", metavar="FILE", help='scenario file: one scenario or {"scenarios": [...]}')
+    p.add_argument("--out", metavar="OUT", help="write the results here instead of stdout")
+    d = sub.add_parser("demo", help="plan on the built-in apartment and write a figure like the paper's Fig. 3")
+    d.add_argument("--out", metavar="PNG", help="where to write the figure")
+    try:  # light at import time (stdlib only); it sets its own ``func``
+        from jaxplace.evaluate import add_parser as add_evaluate
+    except ImportError:
+        pass
+    else:
+        add_evaluate(sub)
+    return parser
+
+
+def _quiet_jax() -> None:
+    """Keep JAX's start-up chatter off the terminal (before any backend starts).
+
+    Without an accelerator plugin JAX would probe for GPUs and may warn that it
+    found none; pinning the CPU backend then changes nothing but the noise. A user's
+    own ``JAX_PLATFORMS`` is left alone. ``jaxplace/__init__`` imports jax, so jax
+    may already be loaded here (its backends start only on first use): the setting
+    then goes through ``jax.config``.
+    """
+    if "JAX_PLATFORMS" not in os.environ and not _has_accelerator_plugin():
+        os.environ["JAX_PLATFORMS"] = "cpu"
+        if "jax" in sys.modules:
+            sys.modules["jax"].config.update("jax_platforms", "cpu")
+    os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "2")  # XLA's C++ warnings
+    for name in ("jax._src.xla_bridge", "jax._src.compiler", "absl"):
+        logging.getLogger(name).setLevel(logging.ERROR)
+
+
+def _has_accelerator_plugin() -> bool:
+    from importlib.metadata import entry_points
+
+    if importlib.util.find_spec("jax_plugins") is not None or importlib.util.find_spec("libtpu") is not None:
+        return True
+    return bool(entry_points(group="jax_plugins"))
+
+
+def check_writable(path: str) -> None:
+    """Fail before any work if ``path`` cannot be written."""
+    target = Path(path)
+    folder = target.parent
+    if target.is_dir():
+        raise UsageError(f"cannot write {str(path)!r}: it is a directory")
+    if not folder.is_dir():
+        raise UsageError(f"cannot write {str(path)!r}: no folder {str(folder)!r}")
+    if not os.access(folder, os.W_OK):
+        raise UsageError(f"cannot write {str(path)!r}: permission denied")
+
+
+def write_atomic(path: str, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file in the same folder, so a
+    failed run never leaves a partial file."""
+    target = Path(path)
+    folder = target.parent
+    tmp = folder / f".{target.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp"
+    try:
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)  # the umask applies, as for open()
+    except OSError as e:
+        raise UsageError(f"cannot write {str(path)!r}: {e.strerror}") from None
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+        os.replace(tmp, target)
+    except BaseException as e:
+        Path(tmp).unlink(missing_ok=True)
+        if isinstance(e, OSError):
+            raise UsageError(f"cannot write {str(path)!r}: {e.strerror}") from None
+        raise
+
+
+def format_results(results: list[dict]) -> str:
+    """``{"results": [...]}`` with one scenario per line (strict JSON: no NaN)."""
+    if not results:
+        return '{"results": []}\n'
+    lines = ",\n".join("  " + json.dumps(r, allow_nan=False) for r in results)
+    return '{"results": [\n' + lines + "\n]}\n"
+
+
+def cmd_plan(args) -> int:
+    from jaxplace.errors import InputError
+    from jaxplace.scenario import load_scenarios, plan_scenarios
+
+    if args.out:
+        check_writable(args.out)
+    try:
+        results = plan_scenarios(load_scenarios(args.file))
+    except InputError as e:
+        raise UsageError(str(e)) from None
+    text = format_results(results)
+    if args.out:
+        write_atomic(args.out, text)
+    else:
+        sys.stdout.write(text)
+        sys.stdout.flush()
+    return 0
+
+
+def cmd_demo(args) -> int:
+    from jaxplace.demo import run_demo
+    from jaxplace.errors import InputError
+
+    try:
+        summary = run_demo(args.out) if args.out else run_demo()
+    except InputError as e:
+        raise UsageError(str(e)) from None
+    if summary:
+        print(summary)
+    return 0
+
+
+COMMANDS = {"plan": cmd_plan, "demo": cmd_demo}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the command line; returns the exit status."""
+    _quiet_jax()
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+        if args.command is None:
+            raise UsageError(f"a command is required ({', '.join(COMMANDS)}, ...); see '{PROG} --help'")
+        command = getattr(args, "func", None) or COMMANDS[args.command]
+        return command(args)
+    except UsageError as e:
+        print(f"{PROG}: error: {' '.join(str(e).split())}", file=sys.stderr)
+        return EXIT_USAGE
+    except SystemExit as e:  # --help, --version
+        return e.code if isinstance(e.code, int) else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
