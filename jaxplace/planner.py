@@ -73,7 +73,7 @@ class Observation(NamedTuple):
 class Plan(NamedTuple):
     """The planner's answer for one observation."""
 
-    valid: Bool[Array, ""]  # False: invalid observation; the rest is zero
+    valid: Bool[Array, ""]  # False: invalid observation; belief, w, utility 0 and target -1
     belief: Float[Array, "N K"]  # bel^1 .. bel^n_max
     w: Float[Array, " N"]  # w(1) .. w(n_max)
     target: Int[Array, "2"]  # (row, col) where the robot goes
@@ -248,7 +248,34 @@ def plan_with_utility(
     return _plan(params, scene, fields, model, obs, n_max)
 
 
-#: Many scenarios, each with its own map, objects, model, parameters and observation.
-plan_batch = jax.vmap(plan, in_axes=(0, 0, 0, 0, 0, None, 0))
-#: Many observations in one shared scene (pass ``candidates`` for the fast path).
-plan_states = jax.vmap(plan, in_axes=(None, None, None, None, 0, None, None))
+_plan_batch = jax.vmap(plan, in_axes=(0, 0, 0, 0, 0, None, 0))
+_plan_states = jax.vmap(plan, in_axes=(None, None, None, None, 0, None, None))
+
+
+def plan_batch(
+    params: Params,
+    scene: Scene,
+    fields: Fields,
+    model: Model,
+    obs: Observation,
+    n_max: int = N_MAX,
+    candidates: Candidates | None = None,
+) -> Plan:
+    """Many scenarios at once, each with its own map, objects, model, parameters and
+    observation (every argument has a leading batch axis; see
+    ``environment.stack_scenes`` for maps of different sizes)."""
+    return _plan_batch(params, scene, fields, model, obs, n_max, candidates)
+
+
+def plan_states(
+    params: Params,
+    scene: Scene,
+    fields: Fields,
+    model: Model,
+    obs: Observation,
+    n_max: int = N_MAX,
+    candidates: Candidates | None = None,
+) -> Plan:
+    """Many observations (leading batch axis on ``obs``) in one shared scene. Pass
+    ``candidates`` (``jaxplace.prune``) for the fast path: same targets."""
+    return _plan_states(params, scene, fields, model, obs, n_max, candidates)

@@ -74,7 +74,7 @@ PARAM_BOUNDS: dict[str, tuple[float, bool, float | None]] = {
     "alpha_t": (0.0, True, None),
     "away_angle": (0.0, True, math.pi),
     "f_update": (0.0, False, None),
-    "min_speed": (0.0, True, None),
+    "min_speed": (0.0, False, None),
     "lookahead": (0.0, True, None),
     "snap_radius": (0.0, True, None),
     "eps_d": (0.0, False, None),
