@@ -1,0 +1,182 @@
+"""Regenerate the ``mitlab1`` environment and its figures (issue 4).
+
+    PYTHONPATH=. python experiments/mitlab_convert.py [--data /work/shared/data/mitlab] [--figures experiments/figures]
+
+Writes ``jaxplace/envs/data/mitlab1.json`` (the converted subject 1 apartment, with
+``sensor_ids`` per object and ``waypoints``), ``mitlab1_overlay.png`` (the grid and
+objects over the original plan) and ``interaction_heatmaps.png`` (``I`` learned from
+subject 1's first week beside ``I`` learned from the generated routines), and prints
+the conversion report and how the two interaction models differ.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from jaxplace import floorplan, mitlab
+from jaxplace.interaction import CLASSES
+
+ROOT = Path(__file__).resolve().parents[1]
+ENV_JSON = ROOT / "jaxplace" / "envs" / "data" / "mitlab1.json"
+
+
+def convert_subject1(data: Path) -> floorplan.Conversion:
+    scale = json.loads((mitlab.DATA_DIR / "scale.json").read_text())
+    return floorplan.convert_plan(
+        data / "subject1" / "floorplan.png",
+        mitlab.DATA_DIR / "subject1_sensors_px.csv",
+        mitlab.DATA_DIR / "class_map.csv",
+        scale["metres_per_pixel"],
+        scale["resolution"],
+        name="mitlab1",
+        dark_threshold=scale["dark_threshold"],
+        max_chroma=scale["max_chroma"],
+        min_wall_extent_px=scale["min_wall_extent_px"],
+        min_wall_pixels=scale["min_wall_pixels"],
+        bridge_px=scale["bridge_px"],
+        extra_walls_px=scale["extra_walls_px"],
+    )
+
+
+def check(conv: floorplan.Conversion) -> float:
+    """Every object on a free cell, all mutually reachable; returns the largest
+    object-to-object geodesic distance (m)."""
+    import jax.numpy as jnp
+
+    from jaxplace.geodesic import geodesic_distance
+
+    env = conv.env
+    assert env.free[env.obj_cell[:, 0], env.obj_cell[:, 1]].all(), "object on a blocked cell"
+    d = np.asarray(geodesic_distance(jnp.asarray(env.free), jnp.asarray(env.obj_cell), jnp.float32(env.resolution)))
+    pair = d[:, env.obj_cell[:, 0], env.obj_cell[:, 1]]
+    assert np.isfinite(pair).all(), "objects not mutually reachable"
+    return float(pair.max())
+
+
+def write_env(conv: floorplan.Conversion, data: Path) -> dict:
+    from jaxplace.sim.people import environment_waypoints
+
+    obj = conv.env.to_json()
+    obj["source"] = (
+        f"MIT PlaceLab subject 1 ({data.name}/subject1/floorplan.png), converted by jaxplace.floorplan with "
+        "jaxplace/envs/data/mitlab/{subject1_sensors_px.csv, class_map.csv, scale.json}; "
+        "regenerate with experiments/mitlab_convert.py"
+    )
+    obj["metres_per_pixel"] = json.loads((mitlab.DATA_DIR / "scale.json").read_text())["metres_per_pixel"]
+    obj["sensor_ids"] = list(conv.sensor_ids)
+    obj["dropped_sensors"] = [f"{s.sensor_id} {s.object} ({s.room}): {s.reason}" for s in conv.dropped]
+    obj["waypoints"] = environment_waypoints(conv.env).tolist()
+    ENV_JSON.write_text(json.dumps(obj, indent=1) + "\n")
+    return obj
+
+
+def overlay_figure(conv: floorplan.Conversion, data: Path, out: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import ListedColormap
+
+    rgb = floorplan.read_image(data / "subject1" / "floorplan.png")
+    env, px = conv.env, conv.px_per_cell
+    h, w = env.shape
+    fig, axes = plt.subplots(2, 1, figsize=(13, 12))
+    for ax, show_plan in zip(axes, (True, False)):
+        if show_plan:
+            ax.imshow(rgb, extent=(0, rgb.shape[1], rgb.shape[0], 0))
+        blocked = np.where(env.free, np.nan, 1.0)
+        ax.imshow(
+            blocked,
+            extent=(0, w * px, h * px, 0),
+            cmap=ListedColormap(["#d04040"]),
+            alpha=0.35 if show_plan else 0.8,
+            interpolation="nearest",
+        )
+        for x in np.arange(0, w * px + 1e-6, px):
+            ax.axvline(x, color="#999999", lw=0.2)
+        for y in np.arange(0, h * px + 1e-6, px):
+            ax.axhline(y, color="#999999", lw=0.2)
+        cmap = plt.get_cmap("tab20")
+        for s, (r, c), k in zip(conv.sensors, env.obj_cell, env.obj_class):
+            cx, cy = (c + 0.5) * px, (r + 0.5) * px
+            ax.plot([s.x, cx], [s.y, cy], color="k", lw=0.6)
+            ax.plot(cx, cy, "s", ms=6, color=cmap(int(k) % 20), mec="k", mew=0.5)
+            if not show_plan:
+                ax.text(cx + 1, cy - 1, s.sensor_id, fontsize=5)
+        for s in conv.dropped:
+            ax.plot(s.x, s.y, "x", color="0.3", ms=4, mew=0.8)
+        ax.set_xlim(0, max(rgb.shape[1], w * px))
+        ax.set_ylim(max(rgb.shape[0], h * px), 0)
+        ax.set_aspect("equal")
+        ax.set_xticks([])
+        ax.set_yticks([])
+    handles = [
+        plt.Line2D([], [], marker="s", ls="", color=cmap(i % 20), mec="k", label=CLASSES[i])
+        for i in sorted(set(env.obj_class.tolist()))
+    ]
+    handles.append(plt.Line2D([], [], marker="x", ls="", color="0.3", label="dropped sensor"))
+    axes[1].legend(handles=handles, loc="lower left", ncol=5, fontsize=7)
+    axes[0].set_title(
+        f"mitlab1 over the subject 1 plan: {h}x{w} cells of {env.resolution} m "
+        f"({conv.px_per_cell:g} px/cell), blocked cells red, objects squares (line to the sensor)"
+    )
+    axes[1].set_title("mitlab1 grid alone, objects labelled by sensor id")
+    fig.tight_layout()
+    fig.savefig(out, dpi=150)
+    plt.close(fig)
+
+
+def heatmap_figure(out: Path) -> dict:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    real, gen = mitlab.interaction_model("mitlab1"), mitlab.interaction_model("generated")
+    fig, axes = plt.subplots(1, 3, figsize=(19, 6.5))
+    for ax, m, title, cmap, vmin in (
+        (axes[0], real, "I learned from subject 1, week 1 (mitlab1)", "viridis", 0.0),
+        (axes[1], gen, "I learned from the generated routines (generated)", "viridis", 0.0),
+        (axes[2], real - gen, "difference mitlab1 - generated", "RdBu_r", -1.0),
+    ):
+        im = ax.imshow(m, cmap=cmap, vmin=vmin, vmax=1.0)
+        ax.set_xticks(range(len(CLASSES)), CLASSES, rotation=90, fontsize=7)
+        ax.set_yticks(range(len(CLASSES)), CLASSES, fontsize=7)
+        ax.set_xlabel("next class b")
+        ax.set_ylabel("current class a")
+        ax.set_title(title, fontsize=9)
+        fig.colorbar(im, ax=ax, fraction=0.046)
+    fig.tight_layout()
+    fig.savefig(out, dpi=130)
+    plt.close(fig)
+    return mitlab.compare_interaction(real, gen)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--data", type=Path, default=Path(__file__).resolve().parents[2] / "shared" / "data" / "mitlab")
+    ap.add_argument("--figures", type=Path, default=ROOT / "experiments" / "figures")
+    args = ap.parse_args()
+    args.figures.mkdir(parents=True, exist_ok=True)
+    conv = convert_subject1(args.data)
+    longest = check(conv)
+    write_env(conv, args.data)
+    env = conv.env
+    print(f"mitlab1: {env.shape[0]}x{env.shape[1]} cells, {int(env.free.sum())} free, {env.num_objects} objects")
+    print(f"  largest object-to-object geodesic distance {longest:.2f} m")
+    print(f"  sensor -> object cell: mean {conv.shift_m.mean():.2f} m, max {conv.shift_m.max():.2f} m")
+    print(f"  dropped {len(conv.dropped)} sensors:")
+    for s in conv.dropped:
+        print(f"    {s.sensor_id} {s.object} ({s.room}): {s.reason}")
+    overlay_figure(conv, args.data, args.figures / "mitlab1_overlay.png")
+    cmp = heatmap_figure(args.figures / "interaction_heatmaps.png")
+    print(json.dumps(cmp, indent=1))
+    print(json.dumps(mitlab.replay_report(args.data), indent=1))
+
+
+if __name__ == "__main__":
+    main()

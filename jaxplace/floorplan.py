@@ -1,0 +1,289 @@
+"""Floor-plan image + sensor table -> a jaxplace environment (issue 4).
+
+Everything plan-specific is data; this module is the same for every plan:
+
+- **Walls** are the dark grey pixels of the image: ``max(R, G, B) < dark_threshold``
+  and ``max - min < max_chroma`` (so coloured sensor dots and labels are not walls).
+  Connected dark blobs whose bounding box is smaller than ``min_wall_extent_px`` in
+  both directions (letters of room names, specks) are removed. Light grey furniture
+  outlines are not walls: the person walks up to the furniture. Coloured marks drawn
+  over a wall (sensor dots, their labels) would cut it: coloured pixels inside a
+  binary closing of the dark pixels (``bridge_px`` square) count as wall. Optional extra wall
+  segments (``extra_walls_px``: ``[[x0, y0, x1, y1], ...]`` pixels) are drawn in, e.g.
+  to close an exterior gap.
+- **Scale**: ``metres_per_pixel`` is stated by the caller (for subject 1 it is chosen
+  from door widths; see ``envs/data/mitlab/scale.json``). The wall mask is resampled
+  to cells of ``resolution`` metres: ``px = resolution / metres_per_pixel`` pixels per
+  cell side; a cell is blocked when at least ``min_wall_pixels`` wall pixels fall in it.
+  A doorway of 0.8 m or more is >= 3 cells wide at 0.25 m, so at least one cell of it
+  stays open.
+- **Outside the home**: free cells 4-connected to the map border are blocked (flood
+  fill from the border), and so is every free region other than the largest one (the
+  home), so every free cell is reachable from every other.
+- **Objects** sit at the sensor positions (pixel table ``sensor_id,x,y[,note]``, lines
+  starting with ``#`` are comments) and are moved to the nearest free cell of the home
+  (by Euclidean distance from the sensor to the cell centre): a person stands there
+  to use it. Classes come from a mapping table ``sensor_id,room,object,class,reason``;
+  an empty class drops the sensor (the reason is kept and reported).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+from scipy import ndimage
+
+from jaxplace.environment import Environment
+from jaxplace.errors import InputError
+from jaxplace.interaction import CLASS_INDEX, CLASSES
+
+
+class Sensor(NamedTuple):
+    """One row of the pixel table joined with its class-map row."""
+
+    sensor_id: str
+    x: float  # px, column
+    y: float  # px, row
+    room: str
+    object: str
+    cls: str  # "" = dropped
+    reason: str
+
+
+class Conversion(NamedTuple):
+    """The result of ``convert_plan``: the environment and what happened on the way."""
+
+    env: Environment
+    sensor_ids: tuple[str, ...]  # per environment object
+    dropped: tuple[Sensor, ...]  # sensors with no class counterpart
+    shift_m: np.ndarray  # float [K]: m from each sensor to the centre of its object cell
+    wall_px: np.ndarray  # bool [Hpx, Wpx]: the wall mask used
+    px_per_cell: float
+    sensors: tuple[Sensor, ...]  # the kept sensors, per object
+
+
+# --------------------------------------------------------------------------- tables
+
+
+def _rows(path: Path) -> list[tuple[int, dict]]:
+    """CSV rows as dicts with their 1-based line numbers; ``#`` lines are comments."""
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except OSError as e:
+        raise InputError(f"cannot read: {e.strerror}", file=str(path)) from None
+    lines = [(i + 1, ln) for i, ln in enumerate(text.splitlines()) if ln.strip() and not ln.lstrip().startswith("#")]
+    if not lines:
+        raise InputError("no header line", file=str(path))
+    reader = csv.reader(io.StringIO("\n".join(ln for _, ln in lines)))
+    rows = list(reader)
+    header = [h.strip() for h in rows[0]]
+    out = []
+    for (lineno, _), row in zip(lines[1:], rows[1:]):
+        if len(row) > len(header):
+            raise InputError(f"line {lineno}: {len(row)} fields, header has {len(header)}", file=str(path))
+        out.append((lineno, {h: (row[i].strip() if i < len(row) else "") for i, h in enumerate(header)}))
+    return out
+
+
+def _need(row: dict, key: str, lineno: int, path: Path) -> str:
+    if row.get(key, "") == "":
+        raise InputError(f"line {lineno}: missing {key!r}", file=str(path))
+    return row[key]
+
+
+def read_sensor_table(sensors_px_csv, class_map_csv) -> list[Sensor]:
+    """Join the pixel table and the class map on ``sensor_id`` (both must list the
+    same sensors; a class must be one of the 17 or empty)."""
+    px_path, map_path = Path(sensors_px_csv), Path(class_map_csv)
+    classes = {}
+    for lineno, row in _rows(map_path):
+        sid = _need(row, "sensor_id", lineno, map_path)
+        cls = row.get("class", "")
+        if cls and cls not in CLASS_INDEX:
+            raise InputError(f"line {lineno}: unknown class {cls!r} (known: {', '.join(CLASSES)})", file=str(map_path))
+        if sid in classes:
+            raise InputError(f"line {lineno}: sensor {sid} listed twice", file=str(map_path))
+        classes[sid] = (row.get("room", ""), row.get("object", ""), cls, row.get("reason", ""))
+    out, seen = [], set()
+    for lineno, row in _rows(px_path):
+        sid = _need(row, "sensor_id", lineno, px_path)
+        try:
+            x, y = float(_need(row, "x", lineno, px_path)), float(_need(row, "y", lineno, px_path))
+        except ValueError:
+            raise InputError(f"line {lineno}: x and y must be numbers", file=str(px_path)) from None
+        if sid in seen:
+            raise InputError(f"line {lineno}: sensor {sid} listed twice", file=str(px_path))
+        if sid not in classes:
+            raise InputError(f"line {lineno}: sensor {sid} is not in the class map {map_path.name}", file=str(px_path))
+        seen.add(sid)
+        out.append(Sensor(sid, x, y, *classes[sid]))
+    missing = sorted(set(classes) - seen)
+    if missing:
+        raise InputError(f"sensors without a pixel position: {', '.join(missing)}", file=str(px_path))
+    return out
+
+
+# --------------------------------------------------------------------------- image -> grid
+
+
+def read_image(path) -> np.ndarray:
+    """RGB pixels, uint8 [H, W, 3] (alpha composited on white)."""
+    from PIL import Image
+
+    try:
+        im = Image.open(path)
+    except OSError as e:
+        raise InputError(f"cannot read the plan image: {e}", file=str(path)) from None
+    rgba = np.asarray(im.convert("RGBA"), dtype=np.float64)
+    a = rgba[..., 3:] / 255.0
+    return np.round(rgba[..., :3] * a + 255.0 * (1.0 - a)).astype(np.uint8)
+
+
+def wall_mask(
+    rgb: np.ndarray,
+    dark_threshold: int = 170,
+    max_chroma: int = 40,
+    min_wall_extent_px: int = 15,
+    bridge_px: int = 15,
+) -> np.ndarray:
+    """Dark grey pixels in blobs at least ``min_wall_extent_px`` long, plus dark or
+    coloured pixels inside a binary closing (``bridge_px`` square) of those. Bool [H, W]."""
+    c = rgb.astype(np.int32)
+    hi, lo = c.max(axis=-1), c.min(axis=-1)
+    dark = (hi < dark_threshold) & (hi - lo < max_chroma)
+    labels, _ = ndimage.label(dark, structure=np.ones((3, 3), bool))
+    keep = np.zeros(labels.max() + 1, bool)
+    for i, sl in enumerate(ndimage.find_objects(labels)):
+        if sl is not None:
+            keep[i + 1] = max(sl[0].stop - sl[0].start, sl[1].stop - sl[1].start) >= min_wall_extent_px
+    walls = keep[labels]
+    # marks drawn over a wall (sensor dots, labels) cut it: dark or coloured pixels
+    # inside a binary closing of the long walls are wall too
+    bridge = ndimage.binary_closing(walls, structure=np.ones((bridge_px, bridge_px), bool))
+    return walls | (bridge & (dark | (hi - lo >= max_chroma)))
+
+
+def draw_segments(mask: np.ndarray, segments_px) -> np.ndarray:
+    """``mask`` with straight wall segments ``[x0, y0, x1, y1]`` (pixels) drawn in."""
+    out = mask.copy()
+    for x0, y0, x1, y1 in segments_px:
+        n = int(math.ceil(max(abs(x1 - x0), abs(y1 - y0)))) + 1
+        xs = np.clip(np.round(np.linspace(x0, x1, n)).astype(int), 0, mask.shape[1] - 1)
+        ys = np.clip(np.round(np.linspace(y0, y1, n)).astype(int), 0, mask.shape[0] - 1)
+        out[ys, xs] = True
+    return out
+
+
+def resample(walls: np.ndarray, px_per_cell: float, min_wall_pixels: int = 3) -> np.ndarray:
+    """Blocked cells: at least ``min_wall_pixels`` wall pixels inside. Bool [h, w]
+    with ``h = ceil(H / px_per_cell)``; pixel ``(y, x)`` lies in cell
+    ``(floor(y / px_per_cell), floor(x / px_per_cell))``."""
+    h = int(math.ceil(walls.shape[0] / px_per_cell))
+    w = int(math.ceil(walls.shape[1] / px_per_cell))
+    ys, xs = np.nonzero(walls)
+    counts = np.zeros((h, w), np.int64)
+    np.add.at(counts, ((ys / px_per_cell).astype(int), (xs / px_per_cell).astype(int)), 1)
+    return counts >= min_wall_pixels
+
+
+def home_region(free: np.ndarray) -> np.ndarray:
+    """Free cells of the home: outside (4-connected to the border) removed, then the
+    largest remaining 4-connected region kept. Bool [h, w]."""
+    labels, n = ndimage.label(free)
+    border = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
+    inside = free & ~np.isin(labels, border[border > 0])
+    labels, n = ndimage.label(inside)
+    if n == 0:
+        raise InputError("the plan has no enclosed free space (are the outer walls closed?)")
+    sizes = ndimage.sum(inside, labels, index=np.arange(1, n + 1))
+    return labels == (int(np.argmax(sizes)) + 1)
+
+
+def nearest_free(free: np.ndarray, points_cells: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For points ``[K, 2]`` (row, col in cell units, continuous), the nearest free cell
+    by distance to cell centres: cells int32 [K, 2] and distances float [K] (cells)."""
+    fr, fc = np.nonzero(free)
+    centres = np.stack([fr + 0.5, fc + 0.5], axis=1)
+    d = np.linalg.norm(points_cells[:, None, :] - centres[None, :, :], axis=-1)
+    j = np.argmin(d, axis=1)
+    return np.stack([fr[j], fc[j]], axis=1).astype(np.int32), d[np.arange(len(j)), j]
+
+
+# --------------------------------------------------------------------------- convert
+
+
+def convert_plan(
+    image_path,
+    sensors_px_csv,
+    class_map_csv,
+    metres_per_pixel: float,
+    resolution: float = 0.25,
+    *,
+    name: str = "plan",
+    dark_threshold: int = 170,
+    max_chroma: int = 40,
+    min_wall_extent_px: int = 15,
+    min_wall_pixels: int = 3,
+    bridge_px: int = 15,
+    extra_walls_px=(),
+) -> Conversion:
+    """Convert one plan (module doc); returns the environment and a report."""
+    if not (metres_per_pixel > 0 and resolution > 0):
+        raise InputError(f"scale must be > 0 (metres_per_pixel={metres_per_pixel}, resolution={resolution})")
+    sensors = read_sensor_table(sensors_px_csv, class_map_csv)
+    rgb = read_image(image_path)
+    walls = draw_segments(wall_mask(rgb, dark_threshold, max_chroma, min_wall_extent_px, bridge_px), extra_walls_px)
+    px = resolution / metres_per_pixel
+    free = home_region(~resample(walls, px, min_wall_pixels))
+    kept = [s for s in sensors if s.cls]
+    dropped = tuple(s for s in sensors if not s.cls)
+    for s in kept:
+        if not (0 <= s.x < rgb.shape[1] and 0 <= s.y < rgb.shape[0]):
+            raise InputError(
+                f"sensor {s.sensor_id} at ({s.x}, {s.y}) px is outside the image", file=str(sensors_px_csv)
+            )
+    pts = np.array([[s.y / px, s.x / px] for s in kept], np.float64).reshape(-1, 2)
+    cells, dist = nearest_free(free, pts) if kept else (np.zeros((0, 2), np.int32), np.zeros(0))
+    env = Environment(
+        free=free,
+        resolution=float(resolution),
+        obj_cell=cells,
+        obj_class=np.array([CLASS_INDEX[s.cls] for s in kept], np.int32),
+        name=name,
+        obj_name=tuple(f"{s.object} {s.sensor_id} ({s.room})" for s in kept),
+    )
+    return Conversion(
+        env=env,
+        sensor_ids=tuple(s.sensor_id for s in kept),
+        dropped=dropped,
+        shift_m=dist * resolution,
+        wall_px=walls,
+        px_per_cell=px,
+        sensors=tuple(kept),
+    )
+
+
+def convert(image_path, sensors_px_csv, class_map_csv, scale: float, resolution: float = 0.25, **kw) -> Environment:
+    """``convert_plan(...).env``: floor plan + sensor table -> ``Environment``.
+    ``scale`` is metres per pixel."""
+    return convert_plan(image_path, sensors_px_csv, class_map_csv, scale, resolution, **kw).env
+
+
+__all__ = [
+    "Conversion",
+    "Sensor",
+    "convert",
+    "convert_plan",
+    "draw_segments",
+    "home_region",
+    "nearest_free",
+    "read_image",
+    "read_sensor_table",
+    "resample",
+    "wall_mask",
+]

@@ -1,0 +1,344 @@
+"""MIT PlaceLab subject 1: real object-use sequences (issue 4).
+
+Data (E. Munguia Tapia, Pervasive 2004): ``activities_data.csv`` holds blocks of five
+lines per labelled activity instance::
+
+    LABEL,MM/DD/YYYY,START,END
+    SENSOR_ID,...            # sensors used, in any order
+    OBJECT,...               # their object names
+    ACTIVATION,...           # h:m:s, fields not zero-padded (``21:5:23``)
+    DEACTIVATION,...
+
+Quirks handled: unpadded times; deactivations after the activity's end (a door left
+open) and times past midnight (a time more than 12 h before the start is taken as the
+next day); trailing commas / blank fields at line ends. A block whose sensor lines
+have different lengths, a bad time or a missing line raises ``InputError`` naming the
+line number.
+
+- Class sequences: per instance, the sensors in activation order, mapped to the 17
+  classes by ``envs/data/mitlab/class_map.csv`` (unmapped sensors skipped),
+  consecutive repeats of a class merged.
+- Week split: week 1 = instances dated within 7 days of the first date (3/27-4/2/2003),
+  week 2 = the rest (4/3-4/11/2003). ``I`` is learned on week 1 only.
+- ``interaction_model(name)``: ``"mitlab1"`` (week 1 of subject 1) or ``"generated"``
+  (``people.training_sequences(0)``), both with ``learn_interaction`` (alpha = 1).
+- ``real_trajectories(env, config, seed)``: week-2 instances replayed on ``mitlab1``
+  (see its doc).
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import re
+from functools import cache
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+
+from jaxplace.errors import InputError
+from jaxplace.interaction import CLASSES, learn_interaction
+
+DATA_DIR = Path(__file__).resolve().parent / "envs" / "data" / "mitlab"
+#: The subject-1 CSV files ship with the package (see subject1/SOURCE.md there).
+DEFAULT_DATA = DATA_DIR
+ACTIVITIES_FILE = "subject1/activities_data.csv"
+MODELS = ("mitlab1", "generated")
+_TIME = re.compile(r"^(\d{1,2}):(\d{1,2}):(\d{1,2})$")
+
+
+class Instance(NamedTuple):
+    """One labelled activity instance; times in seconds since midnight of ``date``."""
+
+    label: str
+    date: _dt.date
+    start: float
+    end: float
+    sensors: tuple[str, ...]  # in activation order
+    objects: tuple[str, ...]
+    activation: tuple[float, ...]
+    deactivation: tuple[float, ...]
+    line: int  # line number of the header
+
+
+# --------------------------------------------------------------------------- parsing
+
+
+def _fields(line: str) -> list[str]:
+    out = [f.strip() for f in line.split(",")]
+    while out and out[-1] == "":
+        out.pop()
+    return out
+
+
+def _time(text: str, lineno: int, path: str) -> float:
+    m = _TIME.match(text)
+    if not m:
+        raise InputError(f"line {lineno}: bad time {text!r} (expected h:m:s)", file=path)
+    h, mi, s = (int(g) for g in m.groups())
+    if h > 23 or mi > 59 or s > 59:
+        raise InputError(f"line {lineno}: bad time {text!r}", file=path)
+    return float(h * 3600 + mi * 60 + s)
+
+
+def _after(t: float, start: float) -> float:
+    """A time of day relative to the instance start: past midnight if > 12 h before it."""
+    return t + 86400.0 if t < start - 43200.0 else t
+
+
+def parse_activities_text(text: str, path: str = "<activities_data.csv>") -> list[Instance]:
+    """Parse the five-line blocks (module doc). Raises ``InputError`` naming the line."""
+    lines = [(i + 1, ln) for i, ln in enumerate(text.splitlines()) if ln.strip()]
+    if len(lines) % 5:
+        last = lines[-(len(lines) % 5)][0]
+        raise InputError(f"line {last}: incomplete activity block (5 lines per activity)", file=path)
+    out = []
+    for b in range(0, len(lines), 5):
+        (l0, hdr), (l1, ids), (l2, objs), (l3, act), (l4, deact) = lines[b : b + 5]
+        h = _fields(hdr)
+        if len(h) != 4:
+            raise InputError(f"line {l0}: expected LABEL,DATE,START,END, got {len(h)} fields", file=path)
+        try:
+            mo, d, y = (int(x) for x in h[1].split("/"))
+            date = _dt.date(y, mo, d)
+        except ValueError:
+            raise InputError(f"line {l0}: bad date {h[1]!r} (expected mm/dd/yyyy)", file=path) from None
+        start = _time(h[2], l0, path)
+        end = _after(_time(h[3], l0, path), start)
+        rows = [_fields(ids), _fields(objs), _fields(act), _fields(deact)]
+        n = len(rows[0])
+        for lineno, r in zip((l1, l2, l3, l4), rows):
+            if len(r) != n:
+                raise InputError(f"line {lineno}: {len(r)} fields, the sensor line {l1} has {n}", file=path)
+        for lineno, s in ((l1, x) for x in rows[0]):
+            if not s.isdigit():
+                raise InputError(f"line {lineno}: bad sensor id {s!r}", file=path)
+        a = [_after(_time(t, l3, path), start) for t in rows[2]]
+        e = [_after(_time(t, l4, path), start) for t in rows[3]]
+        e = [ei + 86400.0 if ei < ai else ei for ai, ei in zip(a, e)]  # deactivation past midnight
+        order = sorted(range(n), key=lambda i: a[i])  # stable: ties keep file order
+        out.append(
+            Instance(
+                label=h[0],
+                date=date,
+                start=start,
+                end=end,
+                sensors=tuple(rows[0][i] for i in order),
+                objects=tuple(rows[1][i] for i in order),
+                activation=tuple(a[i] for i in order),
+                deactivation=tuple(e[i] for i in order),
+                line=l0,
+            )
+        )
+    return out
+
+
+def parse_activities(path) -> list[Instance]:
+    """``parse_activities_text`` of a file."""
+    try:
+        text = Path(path).read_text(encoding="utf-8", errors="replace")
+    except OSError as e:
+        raise InputError(f"cannot read: {e.strerror}", file=str(path)) from None
+    return parse_activities_text(text, str(path))
+
+
+def split_weeks(instances: list[Instance]) -> tuple[list[Instance], list[Instance]]:
+    """(week 1, week 2): dated within 7 days of the first date, and the rest."""
+    if not instances:
+        return [], []
+    first = min(i.date for i in instances)
+    cut = first + _dt.timedelta(days=7)
+    return [i for i in instances if i.date < cut], [i for i in instances if i.date >= cut]
+
+
+# --------------------------------------------------------------------------- classes
+
+
+@cache
+def class_map(path: str | None = None) -> dict[str, str]:
+    """sensor id -> class name ("" = dropped), from ``class_map.csv``."""
+    from jaxplace.floorplan import _rows
+
+    p = Path(path) if path else DATA_DIR / "class_map.csv"
+    return {row["sensor_id"]: row.get("class", "") for _, row in _rows(p)}
+
+
+def class_sequence(inst: Instance, cmap: dict[str, str]) -> list[str]:
+    """The instance's classes in activation order, unmapped skipped, repeats merged."""
+    out: list[str] = []
+    for s in inst.sensors:
+        c = cmap.get(s, "")
+        if c and (not out or out[-1] != c):
+            out.append(c)
+    return out
+
+
+def class_sequences(instances: list[Instance], cmap: dict[str, str] | None = None) -> list[list[str]]:
+    cmap = class_map() if cmap is None else cmap
+    return [class_sequence(i, cmap) for i in instances]
+
+
+@cache
+def _instances(data: str) -> tuple[Instance, ...]:
+    return tuple(parse_activities(Path(data) / ACTIVITIES_FILE))
+
+
+def instances(data=None) -> list[Instance]:
+    """All of subject 1's instances (``data`` = the mitlab folder)."""
+    return list(_instances(str(data or DEFAULT_DATA)))
+
+
+def interaction_model(name: str, data=None, alpha: float = 1.0) -> np.ndarray:
+    """``I`` [17, 17] by name: ``"mitlab1"`` (subject 1, week 1) or ``"generated"``."""
+    if name == "mitlab1":
+        week1, _ = split_weeks(instances(data))
+        return learn_interaction(class_sequences(week1), alpha)
+    if name == "generated":
+        from jaxplace.sim.people import training_sequences
+
+        return learn_interaction(training_sequences(0), alpha)
+    raise InputError(f"unknown interaction model {name!r} (available: {', '.join(MODELS)})")
+
+
+def compare_interaction(a: np.ndarray, b: np.ndarray, top: int = 5) -> dict:
+    """How two ``I`` differ: total variation per row, its mean and max, and each
+    model's top transitions (off-diagonal included)."""
+    tv = 0.5 * np.abs(a - b).sum(axis=1)
+
+    def tops(m):
+        flat = np.argsort(m, axis=None)[::-1][:top]
+        return [f"{CLASSES[i // m.shape[1]]} -> {CLASSES[i % m.shape[1]]}: {m.flat[i]:.2f}" for i in flat]
+
+    return {
+        "total_variation_per_row": {c: round(float(t), 3) for c, t in zip(CLASSES, tv)},
+        "mean_total_variation": round(float(tv.mean()), 3),
+        "max_total_variation": round(float(tv.max()), 3),
+        "top_transitions_a": tops(a),
+        "top_transitions_b": tops(b),
+    }
+
+
+# --------------------------------------------------------------------------- replay
+
+
+def _env_sensor_ids(env) -> list[str]:
+    from jaxplace.envs import read_data_json
+
+    ids = read_data_json(f"{env.name}.json").get("sensor_ids")
+    if not isinstance(ids, list) or len(ids) != env.num_objects:
+        raise InputError(f"environment {env.name!r} has no 'sensor_ids' per object (not a converted plan)")
+    return [str(x) for x in ids]
+
+
+class Replay(NamedTuple):
+    objects: list[int]
+    dwell: list[float]
+
+
+def replay_objects(inst: Instance, sensor_to_object: dict[str, int], cells: np.ndarray, config) -> Replay:
+    """The instance's object chain: mapped sensors in activation order, consecutive uses
+    of the same cell merged (dwell from the first activation to the last deactivation),
+    dwell = deactivation - activation clipped to ``[dwell_min, dwell_max]``."""
+    objs: list[int] = []
+    span: list[list[float]] = []
+    for s, a, e in zip(inst.sensors, inst.activation, inst.deactivation):
+        o = sensor_to_object.get(s)
+        if o is None:
+            continue
+        if objs and tuple(cells[objs[-1]]) == tuple(cells[o]):
+            span[-1][1] = max(span[-1][1], e)
+            continue
+        objs.append(o)
+        span.append([a, e])
+    dwell = [float(np.clip(e - a, config.dwell_min, config.dwell_max)) for a, e in span]
+    return Replay(objs, dwell)
+
+
+def real_trajectories(env, config=None, seed: int = 0, data=None, env_index: int = 0, week: int = 2):
+    """Subject 1's week-``week`` instances as ``people.Trajectories`` on ``env``
+    (``mitlab1``): objects from activation order (``replay_objects``), walking speed
+    per leg sampled as ``people.sample_speed``, no detours, robot start a uniform free
+    cell of the home; instances with fewer than 2 mapped objects are dropped, longer
+    ones cut to ``max_objects`` and to the horizon ``max_time - time_margin`` (as
+    ``people.make_trajectories``). Seeded by ``people.rng_for(seed, "test")``."""
+    from jaxplace.sim.config import SimConfig
+    from jaxplace.sim.people import Trajectories, _main_component, rng_for, sample_speed, source_fields
+
+    config = config or SimConfig()
+    ids = _env_sensor_ids(env)
+    s2o = {s: i for i, s in enumerate(ids)}
+    chosen = split_weeks(instances(data))[week - 1]
+    reps = [r for r in (replay_objects(i, s2o, env.obj_cell, config) for i in chosen) if len(r.objects) >= 2]
+    fields = source_fields(env, np.zeros((0, 2), np.int32))
+    d = fields[:, env.obj_cell[:, 0], env.obj_cell[:, 1]]
+    comp = np.argwhere(_main_component(env))
+    rng = rng_for(seed, "test")
+    n, big_l = len(reps), config.max_objects
+    out = {
+        "env": np.full(n, env_index, np.int32),
+        "objects": np.full((n, big_l), -1, np.int32),
+        "dwell": np.zeros((n, big_l), np.float32),
+        "speed": np.zeros((n, big_l), np.float32),
+        "waypoint": np.full((n, big_l), -1, np.int32),
+        "robot_start": np.zeros((n, 2), np.int32),
+    }
+    budget = config.max_time - config.time_margin
+    for i, r in enumerate(reps):
+        objs, dwell = r.objects[:big_l], r.dwell[:big_l]
+        speed = sample_speed(rng, config, len(objs))
+        speed[0] = 0.0
+        total, keep = dwell[0], 1
+        for l_ in range(1, len(objs)):
+            total += float(d[objs[l_ - 1], objs[l_]]) / float(speed[l_]) + dwell[l_]
+            if total > budget and keep >= 2:
+                break
+            keep += 1
+        out["objects"][i, :keep] = objs[:keep]
+        out["dwell"][i, :keep] = dwell[:keep]
+        out["speed"][i, :keep] = speed[:keep]
+        out["robot_start"][i] = comp[rng.integers(len(comp))]
+    return Trajectories(**out, seed=int(seed))
+
+
+def replay_report(data=None) -> dict:
+    """Counts for the report: instances per week, kept / dropped (< 2 objects)."""
+    from jaxplace.envs import load_builtin
+    from jaxplace.sim.config import SimConfig
+
+    env = load_builtin("mitlab1")
+    s2o = {s: i for i, s in enumerate(_env_sensor_ids(env))}
+    w1, w2 = split_weeks(instances(data))
+    reps = [replay_objects(i, s2o, env.obj_cell, SimConfig()) for i in w2]
+    lens = np.array([len(r.objects) for r in reps])
+    seqs = class_sequences(w1)
+    return {
+        "week1_instances": len(w1),
+        "week1_dates": f"{min(i.date for i in w1)}..{max(i.date for i in w1)}",
+        "week1_transitions": int(sum(max(len(s) - 1, 0) for s in seqs)),
+        "week2_instances": len(w2),
+        "week2_dates": f"{min(i.date for i in w2)}..{max(i.date for i in w2)}",
+        "week2_kept": int((lens >= 2).sum()),
+        "week2_dropped_fewer_than_2_objects": int((lens < 2).sum()),
+        "week2_longer_than_max_objects": int((lens > SimConfig().max_objects).sum()),
+        "week2_objects_mean": round(float(lens[lens >= 2].mean()), 2),
+    }
+
+
+__all__ = [
+    "DATA_DIR",
+    "DEFAULT_DATA",
+    "MODELS",
+    "Instance",
+    "class_map",
+    "class_sequence",
+    "class_sequences",
+    "compare_interaction",
+    "instances",
+    "interaction_model",
+    "parse_activities",
+    "parse_activities_text",
+    "real_trajectories",
+    "replay_objects",
+    "replay_report",
+    "split_weeks",
+]
