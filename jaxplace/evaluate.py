@@ -92,13 +92,32 @@ def _seed(text: str) -> int:
     return v
 
 
+def _trajectories(text: str):
+    """``--trajectories``: a positive count, or ``real`` (recorded sequences replayed)."""
+    if text == "real":
+        return "real"
+    return _positive_int(text)
+
+
+INTERACTIONS = ("generated", "mitlab1")
+
+
 def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument(
         "--trajectories",
-        type=_positive_int,
+        type=_trajectories,
         default=DEFAULT_TRAJECTORIES,
-        metavar="N",
-        help=f"number of test trajectories (default {DEFAULT_TRAJECTORIES}, as in the paper)",
+        metavar="N|real",
+        help=f"number of test trajectories (default {DEFAULT_TRAJECTORIES}, as in the paper), or 'real': "
+        "MIT PlaceLab subject 1's second-week activity instances replayed (with --envs mitlab1)",
+    )
+    p.add_argument(
+        "--interaction",
+        choices=INTERACTIONS,
+        default=None,
+        help="prior knowledge: 'generated' (learned from 128 sequences of the routine model; default for "
+        "generated trajectories) or 'mitlab1' (learned from subject 1's first week; default with "
+        "--trajectories real). Q-learning trains on the same sequences.",
     )
     p.add_argument("--seed", type=_seed, default=0, help="seed of training data, trajectories and noise (default 0)")
     p.add_argument(
@@ -495,9 +514,16 @@ def evaluate(
     params=None,
     chunk: int = 128,
     progress: bool = False,
+    interaction_name: str | None = None,
 ):
     """Run the evaluation without writing anything (an ``Evaluation``). Raises
-    ``InputError`` for bad input."""
+    ``InputError`` for bad input.
+
+    ``n_trajectories="real"`` replays MIT PlaceLab subject 1's second week on the one
+    environment given (``mitlab1``); ``interaction_name`` picks the sequences the
+    planner's ``I`` and the Q-learning baseline learn from (``"generated"``: the
+    routine model's training sequences; ``"mitlab1"``: subject 1's first week).
+    """
     import jax
     import numpy as np
 
@@ -523,7 +549,26 @@ def evaluate(
     envs = [e for e, _, _ in loaded]
     labels = [lab for _, _, lab in loaded]
 
-    training = people.training_sequences(seed)
+    real = n_trajectories == "real"
+    if interaction_name is None:
+        interaction_name = "mitlab1" if real else "generated"
+    if interaction_name not in INTERACTIONS:
+        raise InputError(
+            f"unknown interaction model {interaction_name!r} (known: {', '.join(INTERACTIONS)})", field="--interaction"
+        )
+    if real and len(envs) != 1:
+        raise InputError(
+            "--trajectories real replays subject 1 on one environment: give --envs mitlab1", field="--envs"
+        )
+    if interaction_name == "mitlab1":
+        from jaxplace import mitlab
+
+        week1, _ = mitlab.split_weeks(mitlab.instances())
+        training = [s for s in mitlab.class_sequences(week1) if len(s) >= 2]
+        training_source = "MIT PlaceLab subject 1, first week (mitlab.split_weeks)"
+    else:
+        training = people.training_sequences(seed)
+        training_source = f"people.training_sequences({seed}) (stream 'training')"
     interaction = learn_interaction(training)
     model = make_model(interaction)
     t_setup = time.perf_counter()
@@ -541,7 +586,13 @@ def evaluate(
     jax.block_until_ready(world)
     t_world = time.perf_counter()
     try:
-        trajectories = people.make_trajectories(envs, n_trajectories, seed, config, waypoints=wps)
+        if real:
+            from jaxplace import mitlab
+
+            trajectories = mitlab.real_trajectories(envs[0], config, seed)
+            n_trajectories = int(trajectories.objects.shape[0])
+        else:
+            trajectories = people.make_trajectories(envs, n_trajectories, seed, config, waypoints=wps)
     except ValueError as e:
         raise _as_input_error(e, envs, labels) from None
     n_obj = (np.asarray(trajectories.objects) >= 0).sum(axis=1)
@@ -584,8 +635,12 @@ def evaluate(
         "device": str(jax.devices()[0]),
         "seed": seed,
         "seeds": {
-            "training_sequences": f"people.training_sequences({seed}) (stream 'training')",
-            "trajectories": f"people.make_trajectories(seed={seed}) (stream 'test')",
+            "training_sequences": training_source,
+            "trajectories": (
+                f"mitlab.real_trajectories(seed={seed}): subject 1, second week"
+                if real
+                else f"people.make_trajectories(seed={seed}) (stream 'test')"
+            ),
             "qlearning_paths": f"people.training_paths(seed={seed}) (stream 'qlearning')",
             "heading_noise": f"jax.random.fold_in(PRNGKey({seed}), trajectory index)",
         },
@@ -611,7 +666,8 @@ def evaluate(
         "field_config": {k: (None if v is None else float(v)) for k, v in field_config._asdict().items()},
         "n_max": N_MAX,
         "interaction": {
-            "learned_from": f"{len(training)} training sequences",
+            "name": interaction_name,
+            "learned_from": f"{len(training)} sequences: {training_source}",
             "alpha": 1.0,
             "matrix": np.round(interaction, 6).tolist(),
         },
@@ -707,6 +763,7 @@ def run(args) -> int:
             config=config,
             chunk=args.chunk,
             progress=not args.quiet,
+            interaction_name=args.interaction,
         )
         files = output_files(ev)
         write_outputs(out, files)
