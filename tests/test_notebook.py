@@ -61,3 +61,34 @@ def test_quickstart_notebook_executes(tmp_path, monkeypatch):
     text = "".join(o.get("text", "") for o in outputs if o.output_type == "stream")
     assert "apartment" in text and "observations in one call" in text
     assert len(images) >= 2, "expected the environment and the plan figures"
+
+
+REPRODUCE = ROOT / "notebooks" / "02_reproduce_paper.ipynb"
+
+
+def test_reproduce_notebook_is_saved_without_outputs():
+    nb = nbformat.read(REPRODUCE, as_version=4)
+    code = [c for c in nb.cells if c.cell_type == "code"]
+    assert code and all(not c.outputs and c.execution_count is None for c in code)
+
+
+def test_reproduce_notebook_executes(tmp_path, monkeypatch):
+    """The small evaluation runs end to end: Table I beside the paper's, Fig. 2, Fig. 4."""
+    name, jupyter_path = _kernel_spec(tmp_path)
+    monkeypatch.setenv("JUPYTER_PATH", str(jupyter_path))
+    nb = nbformat.read(REPRODUCE, as_version=4)
+    client = NotebookClient(
+        nb, kernel_name=name, timeout=600, allow_errors=False, resources={"metadata": {"path": str(tmp_path)}}
+    )
+    client.execute()
+    outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs]
+    assert not [o for o in outputs if o.output_type == "error"]
+    markdown = "".join(o.get("data", {}).get("text/markdown", "") for o in outputs if o.output_type == "display_data")
+    assert "Paired t-tests" in markdown and "paper" in markdown.lower()
+    images = [
+        o
+        for o in outputs
+        if o.output_type == "display_data" and ("image/png" in o.get("data", {}) or "image/gif" in o.get("data", {}))
+    ]
+    assert len(images) >= 2, "expected Fig. 2 and Fig. 4"
+    assert (tmp_path / "fig2_belief_std.png").stat().st_size > 1000
