@@ -41,6 +41,7 @@ with the same seed:
 
 from __future__ import annotations
 
+import bisect
 import json
 from collections.abc import Sequence
 from pathlib import Path
@@ -339,15 +340,32 @@ def pair_distances(fields: np.ndarray, env: Environment, waypoints: np.ndarray) 
 # --------------------------------------------------------------------------- mapping
 
 
+def _objects_by_class(env: Environment) -> list[list[int]]:
+    return [np.flatnonzero(env.obj_class == c).tolist() for c in range(NUM_CLASSES)]
+
+
 def _object_chain(
-    env: Environment, m: np.ndarray, cum0: np.ndarray, n_objects: int, rng: np.random.Generator
+    env: Environment,
+    m: np.ndarray,
+    cum0: np.ndarray,
+    n_objects: int,
+    rng: np.random.Generator,
+    by_class: list[list[int]] | None = None,
+    cum_rows: list[list[float]] | None = None,
 ) -> list[int]:
-    """Walk the class chain, mapping classes onto this env's objects (module doc)."""
-    by_class = [np.flatnonzero(env.obj_class == c) for c in range(NUM_CLASSES)]
+    """Walk the class chain, mapping classes onto this env's objects (module doc).
+
+    ``by_class`` and ``cum_rows`` (row-wise cumulative ``m``) may be passed in
+    precomputed; ``bisect`` on plain lists is ``np.searchsorted(side="right")``
+    on the same float values, so the draws and results are the same either way.
+    """
+    if by_class is None:
+        by_class = _objects_by_class(env)
     if env.num_objects < 2:
         raise ValueError(f"environment {env.name!r}: needs at least 2 objects for a trajectory")
-    cum = np.cumsum(m, axis=1)
-    cls = int(np.searchsorted(cum0, rng.random(), side="right"))
+    if cum_rows is None:
+        cum_rows = np.cumsum(m, axis=1).tolist()
+    cls = bisect.bisect_right(np.asarray(cum0).tolist(), rng.random())
     objs: list[int] = []
     for _ in range(200 * n_objects):
         cls = min(cls, NUM_CLASSES - 1)
@@ -358,7 +376,8 @@ def _object_chain(
                 objs.append(o)
                 if len(objs) == n_objects:
                     return objs
-        cls = int(np.searchsorted(cum[cls], rng.random() * cum[cls, -1], side="right"))
+        row = cum_rows[cls]
+        cls = bisect.bisect_right(row, rng.random() * row[-1])
     raise ValueError(f"environment {env.name!r}: its object classes do not let the routine move between objects")
 
 
@@ -411,12 +430,14 @@ def make_trajectories(
         "robot_start": np.zeros((n, 2), np.int32),
     }
     budget = config.max_time - config.time_margin
+    by_class = [_objects_by_class(e) for e in envs]
+    cum_rows = np.cumsum(m, axis=1).tolist()
     for i in range(n):
         e = i % len(envs)
         env, d, wp = envs[e], pair[e], wps[e]
         k = env.num_objects
         length = int(rng.integers(config.min_objects, config.max_objects + 1))
-        objs = _object_chain(env, m, cum0, length, rng)
+        objs = _object_chain(env, m, cum0, length, rng, by_class[e], cum_rows)
         speed = sample_speed(rng, config, length)
         dwell = sample_dwell(rng, config, length)
         detour = (rng.random(length) < config.detour_prob) & (len(wp) > 0)
