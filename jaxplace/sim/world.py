@@ -32,7 +32,7 @@ import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
 from jaxplace import geodesic
-from jaxplace.environment import Environment
+from jaxplace.environment import Environment, padded_arrays
 from jaxplace.interaction import NUM_CLASSES, default_help
 from jaxplace.params import FieldConfig
 from jaxplace.planner import Fields, Scene, make_scene, prepare, static_sizes
@@ -227,14 +227,7 @@ def build_world(
 
     parts = []
     for n_env, env in enumerate(envs):
-        free = np.zeros((h, w), bool)
-        free[: env.shape[0], : env.shape[1]] = env.free
-        cell = np.zeros((k, 2), np.int32)
-        cls = np.zeros(k, np.int32)
-        valid = np.zeros(k, bool)
-        cell[: env.num_objects] = env.obj_cell
-        cls[: env.num_objects] = env.obj_class
-        valid[: env.num_objects] = True
+        free, _, cell, cls, valid = padded_arrays(env, (h, w), k)
         facing = np.zeros(k, np.float32)
         facing[: env.num_objects] = object_facing(free, env.obj_cell)
         ohelp = help_cls[cls] & valid
