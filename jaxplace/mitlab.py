@@ -262,7 +262,14 @@ def real_trajectories(env, config=None, seed: int = 0, data=None, env_index: int
     ones cut to ``max_objects`` and to the horizon ``max_time - time_margin`` (as
     ``people.make_trajectories``). Seeded by ``people.rng_for(seed, "test")``."""
     from jaxplace.sim.config import SimConfig
-    from jaxplace.sim.people import Trajectories, _main_component, rng_for, sample_speed, source_fields
+    from jaxplace.sim.people import (
+        Trajectories,
+        _main_component,
+        rng_for,
+        sample_speed,
+        source_fields,
+        trajectory_buffers,
+    )
 
     config = config or SimConfig()
     ids = _env_sensor_ids(env)
@@ -274,14 +281,7 @@ def real_trajectories(env, config=None, seed: int = 0, data=None, env_index: int
     comp = np.argwhere(_main_component(env))
     rng = rng_for(seed, "test")
     n, big_l = len(reps), config.max_objects
-    out = {
-        "env": np.full(n, env_index, np.int32),
-        "objects": np.full((n, big_l), -1, np.int32),
-        "dwell": np.zeros((n, big_l), np.float32),
-        "speed": np.zeros((n, big_l), np.float32),
-        "waypoint": np.full((n, big_l), -1, np.int32),
-        "robot_start": np.zeros((n, 2), np.int32),
-    }
+    out = trajectory_buffers(n, big_l, env_index)
     budget = config.max_time - config.time_margin
     for i, r in enumerate(reps):
         objs, dwell = r.objects[:big_l], r.dwell[:big_l]

@@ -390,6 +390,18 @@ def _check_reachable(env: Environment, d: np.ndarray, k: int) -> None:
         raise ValueError(f"environment {env.name!r}: {what} cannot be reached from object {i}")
 
 
+def trajectory_buffers(n: int, length: int, env_index: int = 0) -> dict[str, np.ndarray]:
+    """Padded, empty ``Trajectories`` fields for ``n`` trajectories of ``length`` objects."""
+    return {
+        "env": np.full(n, env_index, np.int32),
+        "objects": np.full((n, length), -1, np.int32),
+        "dwell": np.zeros((n, length), np.float32),
+        "speed": np.zeros((n, length), np.float32),
+        "waypoint": np.full((n, length), -1, np.int32),
+        "robot_start": np.zeros((n, 2), np.int32),
+    }
+
+
 def make_trajectories(
     envs: Sequence[Environment],
     n: int = TEST_TRAJECTORIES,
@@ -421,14 +433,7 @@ def make_trajectories(
     comps = [np.argwhere(_main_component(e)) for e in envs]
     rng = rng_for(seed, "test")
     big_l = config.max_objects
-    out = {
-        "env": np.zeros(n, np.int32),
-        "objects": np.full((n, big_l), -1, np.int32),
-        "dwell": np.zeros((n, big_l), np.float32),
-        "speed": np.zeros((n, big_l), np.float32),
-        "waypoint": np.full((n, big_l), -1, np.int32),
-        "robot_start": np.zeros((n, 2), np.int32),
-    }
+    out = trajectory_buffers(n, big_l)
     budget = config.max_time - config.time_margin
     by_class = [_objects_by_class(e) for e in envs]
     cum_rows = np.cumsum(m, axis=1).tolist()
