@@ -4,7 +4,15 @@ The public face: everything a user needs is re-exported here. Plotting, the CLI 
 the MJX simulation live in their own modules and are imported only when used.
 """
 
-from jaxplace.belief import belief_sequence, first_belief, help_weights, likelihood, prior
+from jaxplace.belief import (
+    belief_sequence,
+    first_belief,
+    first_belief_log,
+    help_weights,
+    likelihood,
+    log_likelihood,
+    prior,
+)
 from jaxplace.candidates import Candidates, prune
 from jaxplace.geodesic import (
     components,

@@ -15,7 +15,7 @@ def wrap_angle(x: Array) -> Array:
     return (x + jnp.pi) % (2 * jnp.pi) - jnp.pi
 
 
-def likelihood(
+def log_likelihood(
     params: Params,
     dist: Float[Array, " K"],
     theta_opt: Float[Array, " K"],
@@ -23,7 +23,9 @@ def likelihood(
     speed: Float[Array, ""],
     reach: Bool[Array, " K"],
 ) -> Float[Array, " K"]:
-    """``P(S | o_j)`` (Eqs. 8-9 as pinned by SPEC 6); 0 for unreachable objects.
+    """``log P(S | o_j)`` (Eqs. 8-9 as pinned by SPEC 6); ``-inf`` for unreachable
+    objects. Working in logs keeps large exponents ``alpha_a``, ``alpha_t`` (as a
+    gradient-based tuner may reach) from underflowing float32.
 
     ``dist``: geodesic distance (m) from the person to each object; ``theta_opt``:
     path heading towards it (NaN where the person stands on it).
@@ -35,8 +37,20 @@ def likelihood(
     away = da > params.away_angle
     d_safe = jnp.where(reach, dist, 0.0)
     dt = d_safe / v + jnp.where(away, 1.0 / params.f_update, 0.0)
-    lik = (da + params.eps_a) ** (-params.alpha_a) * (dt + params.eps_t) ** (-params.alpha_t)
-    return jnp.where(reach, lik, 0.0)
+    log_lik = -params.alpha_a * jnp.log(da + params.eps_a) - params.alpha_t * jnp.log(dt + params.eps_t)
+    return jnp.where(reach, log_lik, -jnp.inf)
+
+
+def likelihood(
+    params: Params,
+    dist: Float[Array, " K"],
+    theta_opt: Float[Array, " K"],
+    theta: Float[Array, ""],
+    speed: Float[Array, ""],
+    reach: Bool[Array, " K"],
+) -> Float[Array, " K"]:
+    """``P(S | o_j)`` (Eqs. 8-9 as pinned by SPEC 6); 0 for unreachable objects."""
+    return jnp.exp(log_likelihood(params, dist, theta_opt, theta, speed, reach))
 
 
 def _normalise(x: Array) -> tuple[Array, Array]:
@@ -76,6 +90,23 @@ def first_belief(lik: Float[Array, " K"], prior_: Float[Array, " K"], reach: Boo
     pri, pmass = _normalise(prior_)
     uni, _ = _normalise(reach.astype(jnp.float32))
     return jnp.where(mass > 0, post, jnp.where(pmass > 0, pri, uni))
+
+
+def first_belief_log(
+    log_lik: Float[Array, " K"], prior_: Float[Array, " K"], reach: Bool[Array, " K"]
+) -> Float[Array, " K"]:
+    """``first_belief`` from ``log P(S | o)``: the same SPEC 7 rule, normalised in log
+    space. Every reachable object has ``P > 0``, so the posterior mass is 0 exactly
+    when the prior has no mass on the reachable objects; then bel^1 is uniform over
+    them (the prior fallback has nothing to add), all zero if none is reachable."""
+    ok = reach & (prior_ > 0)
+    logp = jnp.where(ok, jnp.where(ok, log_lik, 0.0) + jnp.log(jnp.where(ok, prior_, 1.0)), -jnp.inf)
+    top = jnp.max(jnp.where(ok, logp, -jnp.inf))
+    top = jnp.where(jnp.isfinite(top), top, 0.0)
+    w = jnp.where(ok, jnp.exp(jnp.where(ok, logp - top, 0.0)), 0.0)
+    post, mass = _normalise(w)
+    uni, _ = _normalise(reach.astype(jnp.float32))
+    return jnp.where(mass > 0, post, uni)
 
 
 def belief_sequence(bel1: Float[Array, " K"], transition: Float[Array, "K K"], n_max: int) -> Float[Array, "N K"]:

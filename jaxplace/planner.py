@@ -25,7 +25,7 @@ import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
 from jaxplace import geodesic
-from jaxplace.belief import belief_sequence, first_belief, help_weights, likelihood, prior
+from jaxplace.belief import belief_sequence, first_belief_log, help_weights, log_likelihood, prior
 from jaxplace.candidates import Candidates, select_candidate
 from jaxplace.interaction import NUM_CLASSES, default_help, object_transition, uniform_interaction
 from jaxplace.params import N_MAX, FieldConfig, Params
@@ -198,9 +198,9 @@ def _plan(
     transition = object_transition(model.interaction, scene.obj_class, scene.obj_valid, reach)
     obj_help = model.help[jnp.clip(scene.obj_class, 0, NUM_CLASSES - 1)] & scene.obj_valid
 
-    lik = likelihood(params, d_h, theta_opt, obs.theta, obs.speed, reach)
+    log_lik = log_likelihood(params, d_h, theta_opt, obs.theta, obs.speed, reach)
     pri = prior(transition, model.interaction, scene.obj_class, scene.obj_valid, reach, obs.last_object, obs.last_class)
-    bel = belief_sequence(first_belief(lik, pri, reach), transition, n_max)
+    bel = belief_sequence(first_belief_log(log_lik, pri, reach), transition, n_max)
     w = help_weights(bel, reach, obj_help)
     a = object_weights(bel, w, obj_help)
     if candidates is None or with_map:

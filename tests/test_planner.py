@@ -712,3 +712,18 @@ def test_second_call_same_shapes_does_not_recompile():
     p, u = run(b, explicit_eps_d=True)  # other map, objects, model, params, observation
     assert (dict(TRACES), prepare_jit._cache_size(), plan_jit._cache_size()) == before
     compare(b, p, u)
+
+
+def test_large_exponents_do_not_underflow_to_the_prior():
+    """alpha_t = 70 at the 0.2 m/s speed floor: every P(S|o) here is below 1e-45,
+    out of float32's range. The posterior is still the float64 reference's
+    (log-space normalisation), not the uniform prior that a float32 product would
+    fall back to."""
+    sc = room(alpha_a=1.0, alpha_t=70.0, speed=0.2, theta=0.7)
+    p, u = run(sc)
+    res = ref.plan(sc)
+    assert res.valid
+    k = len(sc.obj_class)
+    np.testing.assert_allclose(p.belief[0, :k], res.belief[0], rtol=1e-4, atol=1e-6)
+    assert np.ptp(res.belief[0]) > 0.5  # far from the uniform prior
+    compare(sc, p, u)
