@@ -172,7 +172,22 @@ def bench_map_batch(batch: int, reps: int, rng) -> dict:
 # ----------------------------------------------------------------------------- 3. planner core
 
 
-def numpy_planner(params: jp.Params, dist, heading, inv, label, free, obj_class, interaction, help_cls, cells, theta, speed, last, robot):
+def numpy_planner(
+    params: jp.Params,
+    dist,
+    heading,
+    inv,
+    label,
+    free,
+    obj_class,
+    interaction,
+    help_cls,
+    cells,
+    theta,
+    speed,
+    last,
+    robot,
+):
     """Vectorised numpy SPEC 5-9 over a batch of states on one map (float32, all
     objects reachable from every state, no snapping: the benchmark's states are on
     free cells of one component). The reference for the states/s figure."""
@@ -265,8 +280,16 @@ def bench_planner(n_states: int, reps: int, rng, with_numpy: bool = True) -> dic
         p_np = jp.Params()
         sl = slice(0, n_np)
         np_args = (
-            p_np, *args, free, classes, inter, np.asarray(jp.default_help()),
-            cells[sl], np.asarray(obs.theta)[sl], np.asarray(obs.speed)[sl], np.asarray(obs.last_object)[sl],
+            p_np,
+            *args,
+            free,
+            classes,
+            inter,
+            np.asarray(jp.default_help()),
+            cells[sl],
+            np.asarray(obs.theta)[sl],
+            np.asarray(obs.speed)[sl],
+            np.asarray(obs.last_object)[sl],
             np.asarray(obs.robot_cell)[sl],
         )
         t_np = median_time(lambda: numpy_planner(*np_args), max(1, reps // 2), warmup=1)
@@ -326,11 +349,15 @@ def main(argv=None) -> int:
         )
     if "map_batch" in results:
         r = results["map_batch"]
-        print(f"| map batch | {r['batch']} x 64x64, 14 fields | {r['maps_per_s']:,.0f} maps/s | scipy {r['scipy_maps_per_s']:,.0f} maps/s | {r['speedup_vs_scipy']:.1f}x |")
+        print(
+            f"| map batch | {r['batch']} x 64x64, 14 fields | {r['maps_per_s']:,.0f} maps/s | scipy {r['scipy_maps_per_s']:,.0f} maps/s | {r['speedup_vs_scipy']:.1f}x |"
+        )
     if "planner" in results:
         r = results["planner"]
         if "numpy_states_per_s" in r:
-            print(f"| planner | {r['states']:,} states, 64x64, 14 obj | {r['states_per_s']:,.0f} states/s | numpy {r['numpy_states_per_s']:,.0f} states/s | {r['speedup_vs_numpy']:.1f}x |")
+            print(
+                f"| planner | {r['states']:,} states, 64x64, 14 obj | {r['states_per_s']:,.0f} states/s | numpy {r['numpy_states_per_s']:,.0f} states/s | {r['speedup_vs_numpy']:.1f}x |"
+            )
         print(f"| planner | dense utility (no pruning) | {r['dense_states_per_s']:,.0f} states/s | | |")
         print(f"| planner | plain argmax(a @ invD) | {r['plain_argmax_states_per_s']:,.0f} states/s | | |")
     if args.out:

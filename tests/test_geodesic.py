@@ -28,7 +28,9 @@ from jaxplace import geodesic
 
 # shared/ lies beside the checkout (the session's ../shared, CI's copy beside its clone)
 _SHARED = [Path(__file__).resolve().parents[2] / "shared", Path("/work/shared")]
-MOVINGAI = next((p / "data" / "movingai" for p in _SHARED if (p / "data" / "movingai").is_dir()), _SHARED[0] / "data" / "movingai")
+MOVINGAI = next(
+    (p / "data" / "movingai" for p in _SHARED if (p / "data" / "movingai").is_dir()), _SHARED[0] / "data" / "movingai"
+)
 CANVAS = (31, 31)
 K = 6
 
