@@ -253,18 +253,23 @@ def bench_planner(n_states: int, reps: int, rng, with_numpy: bool = True) -> dic
         jnp.broadcast_to(jnp.asarray(robot), (n_states, 2)),
     )
     fn = jax.jit(jp.plan_states, static_argnums=5)
-    t_dense = median_time(lambda: fn(params, scene, fields, model, obs, 4, None), reps)
+    # the dense utility map is [states, H*W] floats: compare on at most 1M states
+    n_dense = min(n_states, 1_000_000)
+    obs_d = jax.tree.map(lambda x: x[:n_dense], obs)
+    t_dense = median_time(lambda: fn(params, scene, fields, model, obs_d, 4, None), reps) * n_states / n_dense
     cand = jp.prune(scene, fields, model)
     t = median_time(lambda: fn(params, scene, fields, model, obs, 4, cand), reps)
     res = fn(params, scene, fields, model, obs, 4, cand)
-    dense = fn(params, scene, fields, model, obs, 4, None)
+    dense = fn(params, scene, fields, model, obs_d, 4, None)
     out = {
         "states": n_states,
         "states_per_s": n_states / t,
         "dense_states_per_s": n_states / t_dense,
         "candidates": int((np.asarray(cand.index) >= 0).sum()),
         "free_cells": int(free.sum()),
-        "pruned_equals_dense": float(np.mean(np.all(np.asarray(res.target) == np.asarray(dense.target), axis=1))),
+        "pruned_equals_dense": float(
+            np.mean(np.all(np.asarray(res.target)[:n_dense] == np.asarray(dense.target), axis=1))
+        ),
     }
 
     # plain argmax(a @ invD) for the same number of states (no belief at all)
