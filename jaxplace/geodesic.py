@@ -306,14 +306,11 @@ def geodesic_distance(
     grid) gives an all-``inf`` field. Jit-able and vmappable (over maps, sources and
     resolutions); equal to Dijkstra on the same graph up to float32 rounding.
     """
-    if not isinstance(free, jax.core.Tracer):
-        free_np = np.asarray(free)
-        if free_np.ndim != 2:
-            raise ValueError(f"geodesic_distance: free must be [H, W], got shape {free_np.shape}")
-    if not isinstance(sources, jax.core.Tracer):
-        s_np = np.asarray(sources)
-        if s_np.ndim != 2 or s_np.shape[-1] != 2:
-            raise ValueError(f"geodesic_distance: sources must be [K, 2], got shape {s_np.shape}")
+    # shapes are static (also under jit/vmap): check them without touching the data
+    if len(np.shape(free)) != 2:
+        raise ValueError(f"geodesic_distance: free must be [H, W], got shape {np.shape(free)}")
+    if len(np.shape(sources)) != 2 or np.shape(sources)[-1] != 2:
+        raise ValueError(f"geodesic_distance: sources must be [K, 2], got shape {np.shape(sources)}")
     d, _ = distance_cells(free, sources)
     return d * jnp.asarray(resolution, jnp.float32)
 

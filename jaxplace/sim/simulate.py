@@ -539,7 +539,7 @@ def simulate(
     sp_default, static = settings(config)
     sp = (sp_default if sim_params is None else sim_params).as_arrays()
     pol = policies_mod.lookup(approaches)
-    n_env = int(np.asarray(world.free).shape[0])
+    n_env = int(world.free.shape[0])  # a shape: no device-to-host copy
     check_trajectories(trajectories, n_env, static.dt)
     n = int(np.asarray(trajectories.env).shape[0])
     keys = trajectory_keys(trajectories.seed if seed is None else seed, n)
@@ -551,7 +551,7 @@ def simulate(
     n_calls = int(math.ceil(largest / max(1, int(chunk) // len(present))))
     per_env = int(math.ceil(largest / n_calls))  # balanced: as little padding as possible
     params = params.as_arrays() if hasattr(params, "as_arrays") else params
-    out: list = [None] * n
+    out = None  # per leaf: [n, ...], filled chunk by chunk (vectorised scatter, no per-trajectory loop)
     for c in range(n_calls):
         parts = [g[c * per_env : (c + 1) * per_env] for g in groups]
         idx = np.stack([np.concatenate([p, np.full(per_env - len(p), g[0])]) for p, g in zip(parts, groups)])
@@ -559,12 +559,14 @@ def simulate(
         trajs = jax.tree_util.tree_map(lambda x: x.reshape((len(present), per_env) + x.shape[1:]), trajs)
         res = simulate_worlds(params, sp, model, sub, trajs, None, static=static, policies=pol, dynamics=dynamics)
         res = jax.tree_util.tree_map(np.asarray, res)
+        if out is None:
+            out = jax.tree_util.tree_map(lambda x: np.empty((n,) + x.shape[2:], x.dtype), res)
         for e, p in enumerate(parts):
-            for j, i in enumerate(p):
-                out[i] = jax.tree_util.tree_map(lambda x, e=e, j=j: x[e, j], res)
+            if len(p):
+                jax.tree_util.tree_map(lambda o, x, e=e, p=p: o.__setitem__(p, x[e, : len(p)]), out, res)
         if progress is not None:
             progress(sum(len(p) for p in parts))
-    return jax.tree_util.tree_map(lambda *xs: np.stack(xs), *out)
+    return out
 
 
 def simulate_trace(
