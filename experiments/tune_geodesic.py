@@ -1,7 +1,14 @@
-"""Schedule/variant sweep for the distance transform on the current device (notes for
-BENCHMARKS.md): in-row radix, packed vs two-array state, row vs row+column sweeps;
-maps/s for a batch of 64x64 maps (14 sources each)."""
+"""Schedule variants of the distance transform on the current device (notes for
+BENCHMARKS.md, which set the defaults in ``jaxplace/geodesic.py``): the in-line band
+(``BAND``) and how the column pass reaches the columns (``COLUMN_PASS``).
 
+For each variant: one 64x64 map with 14 sources (median ms, rounds), and a batch of
+64x64 maps (maps/s). Usage: ``python experiments/tune_geodesic.py [BATCH] [--out F]``.
+"""
+
+import argparse
+import json
+import statistics
 import sys
 import time
 from pathlib import Path
@@ -16,42 +23,54 @@ from jaxplace import geodesic  # noqa: E402
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_geodesic import random_map, sources_on  # noqa: E402
 
-VARIANTS = [
-    # (radix, packed, schedule)
-    (4, False, "rows"),
-    (2, True, "rows"),
-    (4, True, "rows"),
-    (2, True, "rows+cols"),
-    (4, True, "rows+cols"),
-    (4, False, "rows+cols"),
-]
+VARIANTS = [(band, col) for band in (0, 1, 2) for col in ("native", "transpose")]
 
 
-def main():
+def timed(fn, *args, reps):
+    jax.block_until_ready(fn(*args))
+    ts = []
+    for _ in range(reps):
+        t = time.perf_counter()
+        jax.block_until_ready(fn(*args))
+        ts.append(time.perf_counter() - t)
+    return statistics.median(ts)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser()
+    ap.add_argument("batch", type=int, nargs="?", default=64)
+    ap.add_argument("--reps", type=int, default=5)
+    ap.add_argument("--out", type=Path)
+    args = ap.parse_args(argv)
     rng = np.random.default_rng(0)
-    batch = int(sys.argv[1]) if len(sys.argv) > 1 else 4096
-    frees = np.stack([random_map(64, 64, 0.1, rng) for _ in range(batch)])
+    frees = np.stack([random_map(64, 64, 0.1, rng) for _ in range(args.batch)])
     srcs = np.stack([sources_on(f, 14, rng) for f in frees])
     fd, sd = jnp.asarray(frees), jnp.asarray(srcs)
-    print(f"device {jax.devices()[0]}, batch {batch}")
-    defaults = (geodesic.RADIX, geodesic.RADIX_PACKED, geodesic.PACKED_MAX_CELLS, geodesic.SCHEDULE)
-    for radix, packed, schedule in VARIANTS:
-        geodesic.RADIX = geodesic.RADIX_PACKED = radix
-        geodesic.PACKED_MAX_CELLS = 1 << 30 if packed else 0
-        geodesic.SCHEDULE = schedule
-        fn = jax.jit(jax.vmap(geodesic.distance_cells))
-        d, it = fn(fd, sd)
-        d.block_until_ready()
-        ts = []
-        for _ in range(3):
-            t = time.perf_counter()
-            fn(fd, sd)[0].block_until_ready()
-            ts.append(time.perf_counter() - t)
-        print(
-            f"radix {radix} packed {packed} {schedule}: {batch / min(ts):,.0f} maps/s, max iterations {int(np.max(it))}",
-            flush=True,
+    print(f"device {jax.devices()[0].device_kind}, batch {args.batch}", flush=True)
+    defaults = (geodesic.BAND, geodesic.COLUMN_PASS)
+    rows = []
+    try:
+        for band, col in VARIANTS:
+            geodesic.BAND, geodesic.COLUMN_PASS = band, col
+            one = jax.jit(geodesic.distance_cells)
+            many = jax.jit(jax.vmap(geodesic.distance_cells))
+            t_one = timed(one, fd[0], sd[0], reps=max(args.reps, 20))
+            t_many = timed(many, fd, sd, reps=args.reps)
+            rounds = int(one(fd[0], sd[0])[1])
+            row = {"band": band, "column_pass": col, "one_map_ms": t_one * 1e3, "rounds": rounds,
+                   "maps_per_s": args.batch / t_many, "max_rounds_batch": int(np.max(many(fd, sd)[1]))}  # fmt: skip
+            rows.append(row)
+            print(
+                f"band {band} {col:9s}: one map {t_one * 1e3:.2f} ms ({rounds} rounds), "
+                f"batch {args.batch / t_many:,.0f} maps/s",
+                flush=True,
+            )
+    finally:
+        geodesic.BAND, geodesic.COLUMN_PASS = defaults
+    if args.out:
+        args.out.write_text(
+            json.dumps({"device": jax.devices()[0].device_kind, "batch": args.batch, "rows": rows}, indent=1)
         )
-    geodesic.RADIX, geodesic.RADIX_PACKED, geodesic.PACKED_MAX_CELLS, geodesic.SCHEDULE = defaults
 
 
 if __name__ == "__main__":

@@ -3,14 +3,32 @@
 Graph: 8-connected cells, orthogonal step ``r``, diagonal step ``r*sqrt(2)``, no
 corner cutting (a diagonal step needs both orthogonally adjacent cells free).
 
-The distance transform is a Bellman-Ford relaxation with a Gauss-Seidel schedule:
-one *iteration* is a downward then an upward sweep over the rows (``lax.scan``);
-each row first takes the vertical and diagonal moves from the row just finished,
-then is relaxed along itself exactly by log2(W) doubling steps (a path inside a
-free run of a row costs its length). One iteration therefore settles every path
-that is monotone in the row direction; iterations repeat (``lax.while_loop``) until
-nothing changes, so the result is the exact fixed point of the Bellman equations,
-i.e. what Dijkstra returns, on any map, mazes included.
+The distance transform is a Bellman-Ford relaxation with a Gauss-Seidel schedule of
+line sweeps:
+
+* **Integer lengths.** A cell holds the length of its best path so far as one int32,
+  ``q * (orthogonal steps) + p * (diagonal steps)``, where ``p/q`` is a convergent of
+  sqrt(2) chosen per map (the largest whose longest possible simple path fits in
+  2**30; ``|p/q - sqrt(2)| < 1e-7`` for every map below 512x512). Integer addition is
+  exact and order-free, so every schedule reaches the same fixed point and lengths
+  are rounded once, when decoded to float32 metres.
+* **A round** is a row pass then a column pass. A pass runs the two opposite sweeps
+  of its axis interleaved in one ``lax.fori_loop`` (step t updates line t from line
+  t-1 and line n-1-t from line n-t, in place). A line update takes the straight and
+  the two diagonal moves from the previous line plus moves of up to ``BAND`` cells
+  along the line itself, all in one fused expression: each sweep settles every path
+  whose steps stay in its cone (e.g. S, SE, SW and short E/W detours for the
+  downward sweep).
+* **Exact stop.** Rounds repeat (``lax.while_loop``) until the Bellman condition
+  ``|d(x) - d(y)| <= w(x, y)`` holds on every allowed move, i.e. until the state is
+  the fixed point of the Bellman equations: what Dijkstra returns, on any map, mazes
+  included (where the round count grows with the number of turns of the longest
+  path).
+
+Measured (``experiments/tune_geodesic.py``, BENCHMARKS.md): this runs a handful of
+cheap fused kernels per line, where the earlier schedule (exact in-row relaxation by
+doubling, float step counts compared through sqrt(2)) ran ~70; on two CPU cores it is
+~20x faster at 64x64.
 
 Static vs dynamic: grid shapes and source counts are static (they set the traced
 shapes); the map, the sources and the resolution are dynamic arrays, so one
@@ -40,18 +58,6 @@ _INF = jnp.inf
 # --------------------------------------------------------------------------- helpers
 
 
-def _shift_cols(x: Array, s: int, fill) -> Array:
-    """``y[..., c] = x[..., c - s]`` (s may be negative); outside filled with ``fill``."""
-    if s == 0:
-        return x
-    w = x.shape[-1]
-    pad = jnp.full(x.shape[:-1] + (min(abs(s), w),), fill, x.dtype)
-    if s > 0:
-        return jnp.concatenate([pad, x[..., : w - s]], axis=-1) if s < w else pad
-    s = -s
-    return jnp.concatenate([x[..., s:], pad], axis=-1) if s < w else pad
-
-
 def _shift2d(x: Array, dr: int, dc: int, fill) -> Array:
     """``y[..., r, c] = x[..., r + dr, c + dc]``, ``fill`` outside the grid."""
     h, w = x.shape[-2:]
@@ -61,219 +67,188 @@ def _shift2d(x: Array, dr: int, dc: int, fill) -> Array:
     return xp[..., r0 : r0 + h, c0 : c0 + w]
 
 
-def _run_lengths(free: Bool[Array, "H W"]) -> tuple[Array, Array]:
-    """Consecutive free cells ending at each cell, counted leftwards and rightwards."""
+# --------------------------------------------------------------------------- relaxation
 
-    def run(carry, f):
-        n = jnp.where(f, carry + 1, 0)
-        return n, n
+#: "Unreached" and "move not allowed" in the integer state; ``_UNREACHED + _UNREACHED``
+#: still fits in an int32, so a sum never wraps.
+_UNREACHED = (1 << 30) - 1
 
-    f_t = free.T  # scan over columns
-    zeros = jnp.zeros(free.shape[0], jnp.int32)
-    _, left = jax.lax.scan(run, zeros, f_t)
-    _, right = jax.lax.scan(run, zeros, f_t, reverse=True)
-    return left.T, right.T
+#: Convergents ``(p, q)`` of sqrt(2): a diagonal step costs ``p``, an orthogonal one ``q``.
+_SQRT2_CONVERGENTS = np.array(
+    [
+        (1, 1), (3, 2), (7, 5), (17, 12), (41, 29), (99, 70), (239, 169), (577, 408),
+        (1393, 985), (3363, 2378), (8119, 5741), (19601, 13860), (47321, 33461),
+        (114243, 80782), (275807, 195025),
+    ],
+    dtype=np.int32,
+)  # fmt: skip
 
+#: Moves along the line itself that one line update takes (cells each way). Measured
+#: (experiments/tune_geodesic.py): 1 is fastest on CPU and GPU at 64x64; 0 needs ~3x
+#: the rounds, 2 costs more per line than the rounds it saves.
+BAND = 1
 
-def _shift_lead(x: Array, s: int, fill) -> Array:
-    """``y[c, ...] = x[c - s, ...]`` along the leading axis; ``fill`` outside."""
-    n = x.shape[0]
-    if s == 0:
-        return x
-    pad = jnp.full((min(abs(s), n),) + x.shape[1:], fill, x.dtype)
-    if abs(s) >= n:
-        return pad
-    if s > 0:
-        return jnp.concatenate([pad, x[: n - s]], axis=0)
-    return jnp.concatenate([x[-s:], pad], axis=0)
-
-
-def _better(cand: tuple, cur: tuple, key) -> tuple:
-    """Per cell, the state with the smaller key (``cur`` on ties)."""
-    take = key(cand) < key(cur)
-    return tuple(jnp.where(take, c, x) for c, x in zip(cand, cur))
+#: How the column pass reaches the columns: "native" (in-place strided column
+#: updates) or "transpose" (transpose, run it as a row pass, transpose back).
+COLUMN_PASS = "native"
 
 
-#: "Unreached" in the packed integer state (see ``relax_distance``).
-_PACK_INF = 1 << 30
-_PACK_SHIFT = 16
+def step_units(free: Bool[Array, "H W"]) -> tuple[Int[Array, ""], Int[Array, ""]]:
+    """Integer costs ``(p, q)`` of a diagonal and an orthogonal step on ``free``: the
+    finest convergent of sqrt(2) for which the longest simple path (at most one step
+    per free cell, each at most ``p``) stays below the unreached marker."""
+    n_free = jnp.sum(free, dtype=jnp.float32)
+    table = jnp.asarray(_SQRT2_CONVERGENTS)
+    fits = table[:, 0].astype(jnp.float32) * (n_free + 1.0) < 0.99 * _UNREACHED
+    i = jnp.maximum(jnp.sum(fits) - 1, 0)
+    return table[i, 0], table[i, 1]
 
 
-def _unreached(dtype):
-    return _PACK_INF if jnp.issubdtype(dtype, jnp.integer) else _INF
+def _line_weights(free: Bool[Array, "H W"], diag, ortho, band: int) -> Int[Array, "H M W2"]:
+    """Costs of the moves into each cell of line ``i`` (rows here) from line ``i-1``:
+    straight, diagonal from ``c-1``, diagonal from ``c+1``, then along the line from
+    ``c-m`` and ``c+m`` (m = 1..band); ``_UNREACHED`` where a move is not allowed.
+    Returned as ``[H, 3 + 2*band, W + 2*band]``: lines leading (the sweep indexes
+    them), cells padded by ``band`` so that cell ``c+m`` of a line reads index
+    ``c+m+band``."""
+    up = _shift2d(free, -1, 0, False)
+    vert = free & up
+    moves = [
+        jnp.where(vert, ortho, _UNREACHED),
+        jnp.where(vert & _shift2d(free, 0, -1, False) & _shift2d(free, -1, -1, False), diag, _UNREACHED),
+        jnp.where(vert & _shift2d(free, 0, 1, False) & _shift2d(free, -1, 1, False), diag, _UNREACHED),
+    ]
+    left, right = free, free
+    for m in range(1, band + 1):
+        left = left & _shift2d(free, 0, -m, False)
+        right = right & _shift2d(free, 0, m, False)
+        moves += [jnp.where(left, m * ortho, _UNREACHED), jnp.where(right, m * ortho, _UNREACHED)]
+    w = jnp.stack(moves).astype(jnp.int32)
+    return jnp.pad(w, ((0, 0), (0, 0), (band, band)), constant_values=_UNREACHED).transpose(1, 0, 2)
 
 
-def _moved(state: tuple, mask: Array, shift: int, offset: tuple) -> tuple:
-    """State arriving from ``shift`` cells back along the row, plus the move's counts."""
+def _update_line(prev: Int[Array, "L2 B"], cur: Int[Array, "L2 B"], w: Int[Array, "M L1"], band: int) -> Array:
+    """New values of one line from the previous line and from itself (one fused
+    expression). ``prev``, ``cur``: ``[L + 2*(band+1), B]``, padded with unreached
+    cells; ``w``: the line's weights from ``_line_weights``. Returns ``[L, B]``."""
+    n = w.shape[1] - 2 * band
+    o = band + 1
+
+    def across(m):  # cell c+m after the moves from the previous line, c = 0..n-1
+        s, a = o + m, band + m
+        straight = prev[s : s + n] + w[0, a : a + n, None]
+        from_lo = prev[s - 1 : s - 1 + n] + w[1, a : a + n, None]
+        from_hi = prev[s + 1 : s + 1 + n] + w[2, a : a + n, None]
+        return jnp.minimum(jnp.minimum(cur[s : s + n], straight), jnp.minimum(from_lo, from_hi))
+
+    best = across(0)
+    for m in range(1, band + 1):
+        best = jnp.minimum(best, across(-m) + w[1 + 2 * m, band : band + n, None])
+        best = jnp.minimum(best, across(m) + w[2 + 2 * m, band : band + n, None])
+    return best
+
+
+def _pass(state: Int[Array, "H2 W2 B"], w_fwd: Array, w_bwd: Array, band: int, axis: int) -> Array:
+    """Both sweeps over ``axis`` (0: rows, 1: columns) of the padded state, interleaved."""
+    n = w_fwd.shape[0]
+    o = band + 1
+
+    def line(x, i):
+        return jax.lax.dynamic_index_in_dim(x, i, axis, keepdims=False)
+
+    def put(x, new, i):
+        start = (i, o, 0) if axis == 0 else (o, i, 0)
+        return jax.lax.dynamic_update_slice(x, jnp.expand_dims(new, axis), start)
+
+    def body(t, x):
+        i = t + o  # forward sweep: line t from line t-1
+        x = put(x, _update_line(line(x, i - 1), line(x, i), w_fwd[t], band), i)
+        i = n - 1 - t + o  # backward sweep: line n-1-t from line n-t
+        return put(x, _update_line(line(x, i + 1), line(x, i), w_bwd[n - 1 - t], band), i)
+
+    return jax.lax.fori_loop(0, n, body, state)
+
+
+#: The four moves whose Bellman condition the stop test checks (each undirected move once).
+_EDGES = ((0, 1), (1, 1), (1, 0), (1, -1))
+
+
+def _edge_weights(free: Bool[Array, "H W"], diag, ortho) -> Int[Array, "4 H W"]:
     out = []
-    for x, o in zip(state, offset):
-        fill = _unreached(x.dtype)
-        out.append(jnp.where(mask, _shift_lead(x, shift, fill) + jnp.asarray(o, x.dtype), fill))
-    return tuple(out)
+    for dr, dc in _EDGES:
+        ok = free & _shift2d(free, dr, dc, False)
+        if dr and dc:
+            ok = ok & _shift2d(free, dr, 0, False) & _shift2d(free, 0, dc, False)
+        out.append(jnp.where(ok, diag if dr and dc else ortho, _UNREACHED))
+    return jnp.stack(out).astype(jnp.int32)
 
 
-#: Radix of the in-row relaxation: each level looks at offsets m * radix**l (m < radix)
-#: in both directions at once, so a row of width W takes ceil(log_radix(W)) levels.
-#: Measured (experiments/tune_geodesic.py, BENCHMARKS.md): 4 for the two-array state,
-#: 2 for the packed one.
-RADIX = 4
-RADIX_PACKED = 2
+def _unsettled(state: Int[Array, "H2 W2 B"], w_edge: Int[Array, "4 H W"], o: int) -> Array:
+    """Whether some allowed move still shortens a path: ``|d(x) - d(y)| > w(x, y)``."""
+    h, w = w_edge.shape[1:]
+    core = state[o : o + h, o : o + w]
+    bad = jnp.zeros(core.shape, bool)
+    for (dr, dc), we in zip(_EDGES, w_edge):
+        nb = state[o + dr : o + dr + h, o + dc : o + dc + w]
+        bad = bad | (jnp.abs(core - nb) > we[..., None])
+    return jnp.any(bad)
 
 
-def _row_levels(width: int, radix: int) -> int:
-    levels, reach = 0, 1
-    while reach < width:
-        reach *= radix
-        levels += 1
-    return max(levels, 1)
-
-
-def _row_relax(row: tuple, run_l: Array, run_r: Array, ortho: tuple, n_levels: tuple, key) -> tuple:
-    """Exact relaxation of a row along itself: afterwards each cell holds the best
-    state over its whole free run, reached by ``|c - c'|`` orthogonal steps.
-
-    Level l relaxes every cell from the offsets ``m * RADIX**l`` (m = 1..RADIX-1) on
-    both sides, all read from the previous level's row (a single fused pass); any
-    offset below ``RADIX**n_levels`` is a sum of one digit per level, so the levels
-    together cover the whole run. ``row``: states of [W, B] (cells leading, batch
-    minor); runs: [W, 1], free cells in a row ending at / starting from each cell.
-    """
-    n_levels, radix = n_levels
-    unit = 1
-    for _ in range(n_levels):
-        best = row
-        for m in range(1, radix):
-            s = m * unit
-            if s >= row[0].shape[0]:
-                break
-            step = tuple(o * s for o in ortho)
-            best = _better(_moved(row, run_l > s, s, step), best, key)
-            best = _better(_moved(row, run_r > s, -s, step), best, key)
-        row = best
-        unit *= radix
-    return row
-
-
-def _masks(free: Bool[Array, "H W"], prev_free: Bool[Array, "H W"]):
-    """Per-row masks for moves into row r from the previous row of a sweep, [H, W, 1]."""
-    vert = free & prev_free
-    # from (prev, c-1): corner cells (prev, c) and (r, c-1) must be free
-    from_left = vert & _shift_cols(free, 1, False) & _shift_cols(prev_free, 1, False)
-    from_right = vert & _shift_cols(free, -1, False) & _shift_cols(prev_free, -1, False)
-    return vert[..., None], from_left[..., None], from_right[..., None]
-
-
-def _sweep(state: tuple, masks, runs, ortho: tuple, diag: tuple, n_doubling: tuple, key, reverse: bool):
-    """One pass over the rows. States: [H, W, B] (rows leading, batch minor)."""
-    vert, from_left, from_right = masks
-    run_l, run_r = runs
-
-    def step(prev, xs):
-        row, mv, ml, mr, rl, rr = xs
-        row = _better(_moved(prev, mv, 0, ortho), row, key)
-        row = _better(_moved(prev, ml, 1, diag), row, key)
-        row = _better(_moved(prev, mr, -1, diag), row, key)
-        row = _row_relax(row, rl, rr, ortho, n_doubling, key)
-        return row, row
-
-    init = tuple(jnp.full(x.shape[1:], _unreached(x.dtype), x.dtype) for x in state)
-    xs = (state, vert, from_left, from_right, run_l, run_r)
-    _, out = jax.lax.scan(step, init, xs, reverse=reverse)
-    return out
-
-
-#: Relaxation schedule: "rows" = one iteration is a down and an up sweep over the
-#: rows; "rows+cols" adds a right and a left sweep over the columns, which settles
-#: paths that are monotone in either axis per iteration.
-SCHEDULE = "rows"
-
-
-def _sweep_pair(free: Bool[Array, "H W"], radix: int):
-    """Masks and run lengths for the down and up sweeps over the rows of ``free``."""
-    down = _masks(free, _shift2d(free, -1, 0, False))
-    up = _masks(free, _shift2d(free, 1, 0, False))
-    run_l, run_r = _run_lengths(free)
-    return down, up, (run_l[..., None], run_r[..., None]), (_row_levels(free.shape[1], radix), radix)
-
-
-def _relax(free: Bool[Array, "H W"], state: tuple, ortho: tuple, diag: tuple, key, max_iterations):
-    """Relax a state of [B, H, W] arrays to its Bellman fixed point on ``free``."""
+def _relax(free: Bool[Array, "H W"], state: Int[Array, "B H W"], diag, ortho, max_rounds: int | None):
+    """Relax an integer state of [B, H, W] (``_UNREACHED`` = no path yet) to its Bellman
+    fixed point on ``free`` with move costs ``ortho``/``diag``. Returns it and the rounds."""
     h, w = free.shape
-    if max_iterations is None:
-        max_iterations = h * w  # Bellman-Ford bound; never reached in practice
-    radix = RADIX_PACKED if state[0].dtype == jnp.int32 else RADIX
-    rows = _sweep_pair(free, radix)
-    cols = _sweep_pair(free.T, radix) if SCHEDULE == "rows+cols" else None
-    state = tuple(jnp.transpose(jnp.where(free[None], x, _unreached(x.dtype)), (1, 2, 0)) for x in state)
-
-    def both(st, plan):
-        down, up, runs, levels = plan
-        st = _sweep(st, down, runs, ortho, diag, levels, key, reverse=False)
-        return _sweep(st, up, runs, ortho, diag, levels, key, reverse=True)
+    band = BAND
+    o = band + 1
+    if max_rounds is None:
+        max_rounds = h * w  # Bellman-Ford bound; never reached in practice
+    w_down = _line_weights(free, diag, ortho, band)
+    w_up = _line_weights(free[::-1], diag, ortho, band)[::-1]
+    w_right = _line_weights(free.T, diag, ortho, band)
+    w_left = _line_weights(free.T[::-1], diag, ortho, band)[::-1]
+    w_edge = _edge_weights(free, diag, ortho)
+    state = jnp.where(free[None], state, _UNREACHED).astype(jnp.int32).transpose(1, 2, 0)
+    padded = jnp.pad(state, ((o, o), (o, o), (0, 0)), constant_values=_UNREACHED)
 
     def body(carry):
-        st, _, it = carry
-        new = both(st, rows)
-        if cols is not None:
-            new = tuple(
-                jnp.transpose(x, (1, 0, 2)) for x in both(tuple(jnp.transpose(x, (1, 0, 2)) for x in new), cols)
-            )
-        return new, jnp.any(key(new) < key(st)), it + 1
+        x, _, rounds = carry
+        x = _pass(x, w_down, w_up, band, axis=0)
+        if COLUMN_PASS == "transpose":
+            x = _pass(x.transpose(1, 0, 2), w_right, w_left, band, axis=0).transpose(1, 0, 2)
+        else:
+            x = _pass(x, w_right, w_left, band, axis=1)
+        return x, _unsettled(x, w_edge, o), rounds + 1
 
     def cond(carry):
-        return carry[1] & (carry[2] < max_iterations)
+        return carry[1] & (carry[2] < max_rounds)
 
-    state, _, iterations = jax.lax.while_loop(cond, body, (state, jnp.array(True), jnp.array(0)))
-    return tuple(jnp.transpose(x, (2, 0, 1)) for x in state), iterations
-
-
-def _length(state: tuple) -> Array:
-    ortho_steps, diag_steps = state
-    return ortho_steps + diag_steps * jnp.float32(SQRT2)
-
-
-def _packed_length(state: tuple) -> Array:
-    (p,) = state
-    ortho_steps = (p >> _PACK_SHIFT).astype(jnp.float32)
-    diag_steps = (p & ((1 << _PACK_SHIFT) - 1)).astype(jnp.float32)
-    return jnp.where(p >= _PACK_INF, _INF, ortho_steps + diag_steps * jnp.float32(SQRT2))
-
-
-#: Grids up to this many cells use the packed one-array state (paths there have
-#: fewer than 2**14 orthogonal and 2**16 diagonal steps); larger ones carry two arrays.
-PACKED_MAX_CELLS = 128 * 128
+    padded, _, rounds = jax.lax.while_loop(cond, body, (padded, jnp.array(True), jnp.array(0)))
+    return padded[o : o + h, o : o + w].transpose(2, 0, 1), rounds
 
 
 def relax_distance(
-    free: Bool[Array, "H W"],
-    init: Float[Array, "B H W"],
-    max_iterations: int | None = None,
-    packed: bool | None = None,
+    free: Bool[Array, "H W"], init: Float[Array, "B H W"], max_iterations: int | None = None
 ) -> tuple[Float[Array, "B H W"], Int[Array, ""]]:
     """Distance transform in cells of ``init`` (0 at sources, ``inf`` elsewhere).
 
-    Each cell carries the counts of orthogonal and diagonal steps of its best path,
-    exact integers, so a length ``a + b*sqrt(2)`` is rounded once rather than
-    accumulating a rounding error at every relaxation. On grids of at most
-    ``PACKED_MAX_CELLS`` cells both counts share one int32 (``a << 16 | b``), which
-    halves the memory traffic; larger grids keep two float32 arrays.
-    Returns the field and the number of iterations (down+up sweep pairs) used.
+    Returns the field (float32 cells, ``inf`` unreachable or blocked) and the number
+    of rounds (row pass + column pass) used. Lengths are integers
+    ``q*a + p*b`` during the relaxation (see the module docstring) and decoded once:
+    ``a + b*p/q``, split as quotient and remainder so that float32 rounds only the sum.
     """
     init = jnp.asarray(init, jnp.float32)
-    h, w = free.shape
-    if packed is None:
-        packed = h * w <= PACKED_MAX_CELLS
-    if packed:
-        p0 = jnp.where(init == 0, 0, _PACK_INF).astype(jnp.int32)
-        state, iterations = _relax(free, (p0,), (1 << _PACK_SHIFT,), (1,), _packed_length, max_iterations)
-        return _packed_length(state), iterations
-    state, iterations = _relax(free, (init, init), (1.0, 0.0), (0.0, 1.0), _length, max_iterations)
-    return _length(state), iterations
+    diag, ortho = step_units(free)
+    start = jnp.where(init == 0, 0, _UNREACHED).astype(jnp.int32)
+    state, rounds = _relax(free, start, diag, ortho, max_iterations)
+    whole = state // ortho
+    frac = (state - whole * ortho).astype(jnp.float32) / ortho.astype(jnp.float32)
+    return jnp.where(state >= _UNREACHED, _INF, whole.astype(jnp.float32) + frac), rounds
 
 
-def relax_labels(free: Bool[Array, "H W"], init: Float[Array, "B H W"]) -> Float[Array, "B H W"]:
-    """Min-label propagation over the same moves (zero costs)."""
-    (lab,), _ = _relax(free, (jnp.asarray(init, jnp.float32),), (0.0,), (0.0,), lambda s: s[0], None)
+def relax_labels(free: Bool[Array, "H W"], init: Int[Array, "B H W"]) -> Int[Array, "B H W"]:
+    """Min-label propagation over the same moves (zero costs); labels below 2**30."""
+    zero = jnp.zeros((), jnp.int32)
+    lab, _ = _relax(free, jnp.asarray(init, jnp.int32), zero, zero, None)
     return lab
 
 
@@ -320,9 +295,9 @@ def components(free: Bool[ArrayLike, "H W"]) -> Int[Array, "H W"]:
     its component, under the same no-corner-cutting moves); -1 for blocked cells."""
     free = jnp.asarray(free, bool)
     h, w = free.shape
-    idx = jnp.arange(h * w, dtype=jnp.float32).reshape(1, h, w)  # exact below 2**24 cells
+    idx = jnp.arange(h * w, dtype=jnp.int32).reshape(1, h, w)
     lab = relax_labels(free, idx)
-    return jnp.where(free, lab[0], -1).astype(jnp.int32)
+    return jnp.where(free, lab[0], -1)
 
 
 def neighbour_values(

@@ -10,7 +10,6 @@ few tests use other shapes on purpose (non-square, one row, the MovingAI maps).
 from __future__ import annotations
 
 import collections
-import functools
 import math
 from pathlib import Path
 
@@ -188,19 +187,18 @@ def test_perfect_maze_is_exact():
     assert want[0][29, 29] >= 100 and np.nanmax(np.where(np.isfinite(want), want, np.nan)) > 150
 
 
-def test_unpacked_state_is_exact_on_a_maze():
-    """Grids above ``PACKED_MAX_CELLS`` carry two float32 step counts instead of one
-    packed int32 (the MovingAI maps take that path, the small maps here the packed
-    one); the two-array state on a maze, where paths are longest."""
+def test_maze_with_loops_and_diagonals_is_exact():
+    """A maze with a few loops and open cells: long paths with many turns (many
+    rounds) and diagonal moves, so the integer lengths mix both step kinds."""
     rng = np.random.default_rng(4)
     free = perfect_maze(rng, 15)
-    free[rng.random(CANVAS) < 0.05] = True  # a few loops and open cells: diagonals too
+    free[rng.random(CANVAS) < 0.05] = True
     fc = np.argwhere(free)
     sources = fc[rng.integers(len(fc), size=3)]
     init = np.full((3, *CANVAS), np.inf, np.float32)
     init[np.arange(3), sources[:, 0], sources[:, 1]] = 0.0
-    relax = jax.jit(functools.partial(geodesic.relax_distance, packed=False))
-    d, _ = relax(free, init)
+    d, rounds = jax.jit(geodesic.relax_distance)(free, init)
+    assert int(rounds) > 3
     assert_matches_dijkstra(free, sources, 1.0, d)
 
 
