@@ -52,8 +52,9 @@ def main(argv=None):
     try:
         for band, col in VARIANTS:
             geodesic.BAND, geodesic.COLUMN_PASS = band, col
-            one = jax.jit(geodesic.distance_cells)
-            many = jax.jit(jax.vmap(geodesic.distance_cells))
+            # fresh function objects: jit's trace cache is keyed on the function
+            one = jax.jit(lambda f, s: geodesic.distance_cells(f, s))
+            many = jax.jit(jax.vmap(lambda f, s: geodesic.distance_cells(f, s)))
             t_one = timed(one, fd[0], sd[0], reps=max(args.reps, 20))
             t_many = timed(many, fd, sd, reps=args.reps)
             rounds = int(one(fd[0], sd[0])[1])

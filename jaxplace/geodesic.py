@@ -8,8 +8,8 @@ line sweeps:
 
 * **Integer lengths.** A cell holds the length of its best path so far as one int32,
   ``q * (orthogonal steps) + p * (diagonal steps)``, where ``p/q`` is a convergent of
-  sqrt(2) chosen per map (the largest whose longest possible simple path fits in
-  2**30; ``|p/q - sqrt(2)| < 1e-7`` for every map below 512x512). Integer addition is
+  sqrt(2) chosen per grid size (the finest whose longest possible simple path fits
+  in 2**30; ``|p/q - sqrt(2)|`` is 5e-11 at 64x64, 6e-8 at 512x512). Integer addition is
   exact and order-free, so every schedule reaches the same fixed point and lengths
   are rounded once, when decoded to float32 metres.
 * **A round** is a row pass then a column pass. A pass runs the two opposite sweeps
@@ -93,44 +93,67 @@ BAND = 1
 COLUMN_PASS = "native"
 
 
-def step_units(free: Bool[Array, "H W"]) -> tuple[Int[Array, ""], Int[Array, ""]]:
-    """Integer costs ``(p, q)`` of a diagonal and an orthogonal step on ``free``: the
-    finest convergent of sqrt(2) for which the longest simple path (at most one step
-    per free cell, each at most ``p``) stays below the unreached marker."""
-    n_free = jnp.sum(free, dtype=jnp.float32)
-    table = jnp.asarray(_SQRT2_CONVERGENTS)
-    fits = table[:, 0].astype(jnp.float32) * (n_free + 1.0) < 0.99 * _UNREACHED
-    i = jnp.maximum(jnp.sum(fits) - 1, 0)
-    return table[i, 0], table[i, 1]
+def step_units(shape: tuple[int, int]) -> tuple[int, int]:
+    """Integer costs ``(p, q)`` of a diagonal and an orthogonal step on grids of
+    ``shape`` (static): the finest convergent of sqrt(2) for which the longest simple
+    path (at most one step per cell, each costing at most ``p``) stays below the
+    unreached marker. 64x64: 114243/80782 (off by 5e-11 a diagonal step);
+    512x512: 3363/2378 (6e-8); 1024x1024: 577/408 (2e-6)."""
+    cells = int(shape[0]) * int(shape[1])
+    fits = [(p, q) for p, q in _SQRT2_CONVERGENTS.tolist() if p * (cells + 1) < 0.99 * _UNREACHED]
+    if not fits:
+        raise ValueError(f"grid {shape} is too large for int32 path lengths")
+    return fits[-1]
 
 
-def _line_weights(free: Bool[Array, "H W"], diag, ortho, band: int) -> Int[Array, "H M W2"]:
-    """Costs of the moves into each cell of line ``i`` (rows here) from line ``i-1``:
-    straight, diagonal from ``c-1``, diagonal from ``c+1``, then along the line from
-    ``c-m`` and ``c+m`` (m = 1..band); ``_UNREACHED`` where a move is not allowed.
-    Returned as ``[H, 3 + 2*band, W + 2*band]``: lines leading (the sweep indexes
-    them), cells padded by ``band`` so that cell ``c+m`` of a line reads index
-    ``c+m+band``."""
-    up = _shift2d(free, -1, 0, False)
-    vert = free & up
-    moves = [
-        jnp.where(vert, ortho, _UNREACHED),
-        jnp.where(vert & _shift2d(free, 0, -1, False) & _shift2d(free, -1, -1, False), diag, _UNREACHED),
-        jnp.where(vert & _shift2d(free, 0, 1, False) & _shift2d(free, -1, 1, False), diag, _UNREACHED),
-    ]
-    left, right = free, free
-    for m in range(1, band + 1):
-        left = left & _shift2d(free, 0, -m, False)
-        right = right & _shift2d(free, 0, m, False)
-        moves += [jnp.where(left, m * ortho, _UNREACHED), jnp.where(right, m * ortho, _UNREACHED)]
-    w = jnp.stack(moves).astype(jnp.int32)
-    return jnp.pad(w, ((0, 0), (0, 0), (band, band)), constant_values=_UNREACHED).transpose(1, 0, 2)
+def _sweep_weights(free: Bool[Array, "H W"], diag: int, ortho: int, band: int):
+    """Move costs for the four sweeps (down, up, right, left) and the four undirected
+    move kinds (E, SE, S, SW), ``_UNREACHED`` where a move is not allowed.
+
+    A sweep updates line i from line i-1 (down, right) or i+1 (up, left); its
+    weights are ``[lines, 3 + 2*band, length + 2*band]``: per line, the straight move,
+    the two diagonal moves (from the lower and the higher neighbour along the line),
+    then moves along the line itself from ``m`` cells below and above (m = 1..band),
+    each padded by ``band`` so that cell ``c+m`` of a line reads index ``c+m+band``.
+    Everything is a shift of the four move kinds, which are symmetric."""
+    edges = _edge_weights(free, diag, ortho)  # [4, H, W]
+    pw = band + 1
+    e = jnp.pad(edges, ((0, 0), (pw, pw), (pw, pw)), constant_values=_UNREACHED)
+    h, w = free.shape
+    east, south_east, south, south_west = range(4)
+
+    def at(kind, dr, dc):  # edges[kind] at (r + dr, c + dc)
+        return e[kind, pw + dr : pw + dr + h, pw + dc : pw + dc + w]
+
+    def along(kind, axis):  # m-step moves along rows (axis 1) or columns (axis 0)
+        out = []
+        lo = hi = jnp.zeros((h, w), jnp.int32)
+        for m in range(1, band + 1):
+            lo = jnp.minimum(lo + (at(kind, 0, -m) if axis == 1 else at(kind, -m, 0)), _UNREACHED)
+            hi = jnp.minimum(hi + (at(kind, 0, m - 1) if axis == 1 else at(kind, m - 1, 0)), _UNREACHED)
+            out += [lo, hi]
+        return out
+
+    in_rows, in_cols = along(east, 1), along(south, 0)
+    down = [at(south, -1, 0), at(south_east, -1, -1), at(south_west, -1, 1), *in_rows]
+    up = [at(south, 0, 0), at(south_west, 0, 0), at(south_east, 0, 0), *in_rows]
+    right = [at(east, 0, -1), at(south_east, -1, -1), at(south_west, 0, 0), *in_cols]
+    left = [at(east, 0, 0), at(south_west, -1, 1), at(south_east, 0, 0), *in_cols]
+
+    def lay(moves, columns: bool):
+        x = jnp.stack(moves)  # [M, H, W]
+        if columns:
+            x = x.transpose(0, 2, 1)
+        x = jnp.pad(x, ((0, 0), (0, 0), (band, band)), constant_values=_UNREACHED)
+        return x.transpose(1, 0, 2)
+
+    return lay(down, False), lay(up, False), lay(right, True), lay(left, True), edges
 
 
 def _update_line(prev: Int[Array, "L2 B"], cur: Int[Array, "L2 B"], w: Int[Array, "M L1"], band: int) -> Array:
     """New values of one line from the previous line and from itself (one fused
     expression). ``prev``, ``cur``: ``[L + 2*(band+1), B]``, padded with unreached
-    cells; ``w``: the line's weights from ``_line_weights``. Returns ``[L, B]``."""
+    cells; ``w``: the line's weights from ``_sweep_weights``. Returns ``[L, B]``."""
     n = w.shape[1] - 2 * band
     o = band + 1
 
@@ -202,11 +225,7 @@ def _relax(free: Bool[Array, "H W"], state: Int[Array, "B H W"], diag, ortho, ma
     o = band + 1
     if max_rounds is None:
         max_rounds = h * w  # Bellman-Ford bound; never reached in practice
-    w_down = _line_weights(free, diag, ortho, band)
-    w_up = _line_weights(free[::-1], diag, ortho, band)[::-1]
-    w_right = _line_weights(free.T, diag, ortho, band)
-    w_left = _line_weights(free.T[::-1], diag, ortho, band)[::-1]
-    w_edge = _edge_weights(free, diag, ortho)
+    w_down, w_up, w_right, w_left, w_edge = _sweep_weights(free, diag, ortho, band)
     state = jnp.where(free[None], state, _UNREACHED).astype(jnp.int32).transpose(1, 2, 0)
     padded = jnp.pad(state, ((o, o), (o, o), (0, 0)), constant_values=_UNREACHED)
 
@@ -237,18 +256,17 @@ def relax_distance(
     ``a + b*p/q``, split as quotient and remainder so that float32 rounds only the sum.
     """
     init = jnp.asarray(init, jnp.float32)
-    diag, ortho = step_units(free)
+    diag, ortho = step_units(free.shape)
     start = jnp.where(init == 0, 0, _UNREACHED).astype(jnp.int32)
     state, rounds = _relax(free, start, diag, ortho, max_iterations)
     whole = state // ortho
-    frac = (state - whole * ortho).astype(jnp.float32) / ortho.astype(jnp.float32)
+    frac = (state - whole * ortho).astype(jnp.float32) / jnp.float32(ortho)
     return jnp.where(state >= _UNREACHED, _INF, whole.astype(jnp.float32) + frac), rounds
 
 
 def relax_labels(free: Bool[Array, "H W"], init: Int[Array, "B H W"]) -> Int[Array, "B H W"]:
     """Min-label propagation over the same moves (zero costs); labels below 2**30."""
-    zero = jnp.zeros((), jnp.int32)
-    lab, _ = _relax(free, jnp.asarray(init, jnp.int32), zero, zero, None)
+    lab, _ = _relax(free, jnp.asarray(init, jnp.int32), 0, 0, None)
     return lab
 
 
