@@ -25,10 +25,13 @@ from jaxplace.interaction import (
     ACTIVITIES,
     CLASSES,
     NUM_CLASSES,
+    TransitionOperator,
+    apply_transition,
     class_index,
     default_help,
     learn_interaction,
     object_transition,
+    transition_operator,
     uniform_interaction,
 )
 from jaxplace.params import N_MAX, FieldConfig, Params

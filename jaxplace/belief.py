@@ -6,7 +6,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float, Int
 
-from jaxplace.interaction import NUM_CLASSES, class_counts
+from jaxplace.interaction import NUM_CLASSES, TransitionOperator, apply_transition, class_counts
 from jaxplace.params import Params
 
 
@@ -59,7 +59,7 @@ def _normalise(x: Array) -> tuple[Array, Array]:
 
 
 def prior(
-    transition: Float[Array, "K K"],
+    transition: Float[Array, "K K"] | TransitionOperator,
     interaction: Float[Array, "17 17"],
     obj_class: Int[Array, " K"],
     obj_valid: Bool[Array, " K"],
@@ -73,12 +73,17 @@ def prior(
     ``I[c0, class_i] / m(class_i)``; else the column mean of ``T`` over valid rows.
     """
     k = obj_class.shape[0]
-    by_object = transition[jnp.clip(last_object, 0, k - 1)]
     m = class_counts(obj_class, obj_valid)
     cls = jnp.clip(obj_class, 0, NUM_CLASSES - 1)
     by_class = interaction[jnp.clip(last_class, 0, NUM_CLASSES - 1), cls] / jnp.maximum(m[cls], 1.0)
     n_valid = jnp.maximum(obj_valid.sum(), 1).astype(jnp.float32)
-    unknown = jnp.where(obj_valid[:, None], transition, 0.0).sum(axis=0) / n_valid
+    if isinstance(transition, TransitionOperator):
+        onehot = (jnp.arange(k) == jnp.clip(last_object, 0, k - 1)).astype(jnp.float32)
+        by_object = apply_transition(transition, onehot)
+        unknown = apply_transition(transition, obj_valid.astype(jnp.float32) / n_valid)
+    else:
+        by_object = transition[jnp.clip(last_object, 0, k - 1)]
+        unknown = jnp.where(obj_valid[:, None], transition, 0.0).sum(axis=0) / n_valid
     p = jnp.where(last_object >= 0, by_object, jnp.where(last_class >= 0, by_class, unknown))
     return jnp.where(reach, p, 0.0)
 
@@ -109,11 +114,17 @@ def first_belief_log(
     return jnp.where(mass > 0, post, uni)
 
 
-def belief_sequence(bel1: Float[Array, " K"], transition: Float[Array, "K K"], n_max: int) -> Float[Array, "N K"]:
-    """``bel^1 .. bel^n_max`` with ``bel^n = bel^(n-1) @ T`` (Eq. 4)."""
+def belief_sequence(
+    bel1: Float[Array, " K"], transition: Float[Array, "K K"] | TransitionOperator, n_max: int
+) -> Float[Array, "N K"]:
+    """``bel^1 .. bel^n_max`` with ``bel^n = bel^(n-1) @ T`` (Eq. 4); ``T`` as a matrix
+    or as a ``TransitionOperator``."""
 
     def step(b, _):
-        nb = jnp.dot(b, transition, precision=jax.lax.Precision.HIGHEST)
+        if isinstance(transition, TransitionOperator):
+            nb = apply_transition(transition, b)
+        else:
+            nb = jnp.dot(b, transition, precision=jax.lax.Precision.HIGHEST)
         return nb, nb
 
     _, rest = jax.lax.scan(step, bel1, None, length=n_max - 1)

@@ -7,7 +7,9 @@ object-level counterpart among the valid objects of one map.
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
+from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int
@@ -95,18 +97,63 @@ def object_transition(
     left with no mass is uniform over the other reachable objects). Rows and columns
     of invalid objects are zero.
     """
-    k = obj_class.shape[0]
-    m = class_counts(obj_class, obj_valid)
-    cls = jnp.clip(obj_class, 0, NUM_CLASSES - 1)
-    off_diag = ~jnp.eye(k, dtype=bool)
-    pair_valid = obj_valid[:, None] & obj_valid[None, :] & off_diag
-    base = interaction[cls[:, None], cls[None, :]] / jnp.maximum(m[cls], 1.0)[None, :]
-    base = jnp.where(pair_valid, base, 0.0)
-    t = _normalise_rows(base, pair_valid.astype(jnp.float32))
+    t, pair_valid = _stage_one(interaction, obj_class, obj_valid)
     pair_reach = pair_valid & obj_reach[None, :]
     t = jnp.where(pair_reach, t, 0.0)
     t = _normalise_rows(t, pair_reach.astype(jnp.float32))
     return jnp.where(obj_valid[:, None], t, 0.0)
+
+
+class TransitionOperator(NamedTuple):
+    """``object_transition`` as an operator, for many observations of one scene.
+
+    The first stage of SPEC 4 (valid objects only) does not depend on the
+    observation and is kept once, as ``base``; the second stage (restrict to the
+    reachable objects, renormalise, uniform fallback) is folded into per-object
+    vectors, so ``bel @ T`` costs a ``[K] @ [K, K]`` product with the shared
+    ``base`` instead of building a ``[K, K]`` matrix per observation.
+    """
+
+    base: Float[Array, "K K"]  # stage-1 T among valid objects (shared by all observations)
+    reach: Bool[Array, " K"]  # objects reachable from the person
+    scale: Float[Array, " K"]  # 1 / row mass on reachable objects (0 where that mass is 0)
+    fallback: Float[Array, " K"]  # 1 / (other reachable objects) for rows with no mass, else 0
+
+
+def _stage_one(interaction, obj_class, obj_valid):
+    k = obj_class.shape[0]
+    m = class_counts(obj_class, obj_valid)
+    cls = jnp.clip(obj_class, 0, NUM_CLASSES - 1)
+    pair_valid = obj_valid[:, None] & obj_valid[None, :] & ~jnp.eye(k, dtype=bool)
+    base = interaction[cls[:, None], cls[None, :]] / jnp.maximum(m[cls], 1.0)[None, :]
+    base = jnp.where(pair_valid, base, 0.0)
+    return _normalise_rows(base, pair_valid.astype(jnp.float32)), pair_valid
+
+
+def transition_operator(
+    interaction: Float[Array, "17 17"],
+    obj_class: Int[Array, " K"],
+    obj_valid: Bool[Array, " K"],
+    obj_reach: Bool[Array, " K"],
+) -> TransitionOperator:
+    """The same ``T`` as ``object_transition``, as a ``TransitionOperator``."""
+    base, _ = _stage_one(interaction, obj_class, obj_valid)
+    reach = obj_reach & obj_valid
+    mass = jnp.dot(base, reach.astype(base.dtype), precision=jax.lax.Precision.HIGHEST)
+    others = reach.sum().astype(base.dtype) - reach.astype(base.dtype)  # reachable j != i
+    scale = jnp.where(obj_valid & (mass > 0), 1.0 / jnp.where(mass > 0, mass, 1.0), 0.0)
+    fallback = jnp.where(obj_valid & (mass <= 0), 1.0 / jnp.maximum(others, 1.0), 0.0)
+    return TransitionOperator(base, reach, scale, fallback)
+
+
+def apply_transition(op: TransitionOperator, bel: Float[Array, "*B K"]) -> Float[Array, "*B K"]:
+    """``bel @ T``: mass-carrying rows go through ``base`` restricted to the reachable
+    objects; rows without mass spread uniformly over the other reachable objects."""
+    lead = (1,) * (bel.ndim - 1)  # explicit broadcasting over leading batch axes
+    scale, fallback, reach = (x.reshape(lead + x.shape) for x in (op.scale, op.fallback, op.reach))
+    through = jnp.dot(bel * scale, op.base, precision=jax.lax.Precision.HIGHEST)
+    spread = jnp.sum(bel * fallback, axis=-1, keepdims=True) - bel * fallback
+    return jnp.where(reach, through + spread, 0.0)
 
 
 def check_interaction(matrix, *, atol: float = 1e-4) -> np.ndarray:

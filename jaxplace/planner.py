@@ -27,7 +27,7 @@ from jaxtyping import Array, Bool, Float, Int
 from jaxplace import geodesic
 from jaxplace.belief import belief_sequence, first_belief_log, help_weights, log_likelihood, prior
 from jaxplace.candidates import Candidates, select_candidate
-from jaxplace.interaction import NUM_CLASSES, default_help, object_transition, uniform_interaction
+from jaxplace.interaction import NUM_CLASSES, default_help, transition_operator, uniform_interaction
 from jaxplace.params import N_MAX, FieldConfig, Params
 from jaxplace.utility import inverse_distance, object_weights, select_target, utility_map
 
@@ -195,7 +195,7 @@ def _plan(
     d_h = fields.dist[:, person[0], person[1]]
     theta_opt = fields.heading[:, person[0], person[1]]
     reach = scene.obj_valid & jnp.isfinite(d_h) & person_ok
-    transition = object_transition(model.interaction, scene.obj_class, scene.obj_valid, reach)
+    transition = transition_operator(model.interaction, scene.obj_class, scene.obj_valid, reach)
     obj_help = model.help[jnp.clip(scene.obj_class, 0, NUM_CLASSES - 1)] & scene.obj_valid
 
     log_lik = log_likelihood(params, d_h, theta_opt, obs.theta, obs.speed, reach)

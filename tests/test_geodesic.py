@@ -202,6 +202,32 @@ def test_maze_with_loops_and_diagonals_is_exact():
     assert_matches_dijkstra(free, sources, 1.0, d)
 
 
+@pytest.mark.parametrize("band,column_pass", [(0, "native"), (2, "transpose"), (3, "native")])
+def test_every_schedule_reaches_the_same_fixed_point(band, column_pass, monkeypatch):
+    """The band and the column-pass layout change only how fast the relaxation
+    converges (the default, band 1 native, runs in every other test); each variant
+    stops at the exact Dijkstra field."""
+    monkeypatch.setattr(geodesic, "BAND", band)
+    monkeypatch.setattr(geodesic, "COLUMN_PASS", column_pass)
+    rng = np.random.default_rng(40 + band)
+    free = perfect_maze(rng, 15)
+    free[rng.random(CANVAS) < 0.1] = True
+    sources = pick_sources(rng, free, k=3)
+    d = jax.jit(lambda f, s: geodesic.geodesic_distance(f, s, 0.5))(free, sources)  # fresh trace
+    assert_matches_dijkstra(free, sources, 0.5, d)
+
+
+def test_step_units_are_sqrt2_convergents_that_fit_int32():
+    for shape in [(1, 1), (31, 31), (64, 64), (209, 281), (512, 512), (1024, 1024)]:
+        p, q = geodesic.step_units(shape)
+        cells = shape[0] * shape[1]
+        assert p * (cells + 1) < 2**30 - 1  # the longest simple path cannot reach "unreached"
+        assert p * p - 2 * q * q in (1, -1)  # a convergent of sqrt(2) (Pell equation)
+        assert abs(p / q - math.sqrt(2)) < (1e-7 if cells <= 512 * 512 else 1e-5)
+    with pytest.raises(ValueError, match="too large"):
+        geodesic.step_units((1 << 16, 1 << 16))
+
+
 @pytest.mark.parametrize("shape", [(7, 29), (29, 7), (1, 13)])
 def test_non_square_maps_equal_dijkstra(shape):
     rng = np.random.default_rng(shape[0] * 100 + shape[1])

@@ -727,3 +727,29 @@ def test_large_exponents_do_not_underflow_to_the_prior():
     np.testing.assert_allclose(p.belief[0, :k], res.belief[0], rtol=1e-4, atol=1e-6)
     assert np.ptp(res.belief[0]) > 0.5  # far from the uniform prior
     compare(sc, p, u)
+
+
+def test_transition_operator_equals_matrix_and_reference():
+    """``apply_transition`` (shared stage-1 matrix + per-observation vectors) equals
+    ``bel @ object_transition`` and the float64 reference's T, fallback rows included:
+    sparse interaction rows (rows without mass), unreachable and invalid objects,
+    a single reachable object."""
+    rng = np.random.default_rng(7)
+    apply = jax.jit(jp.apply_transition)
+    for trial in range(40):
+        k = (1, 2, 9, 14)[trial % 4]  # few shapes: few compilations
+        inter = rng.random((17, 17)) * (rng.random((17, 17)) < 0.3)
+        inter[inter.sum(1) == 0, rng.integers(17)] = 1.0
+        inter /= inter.sum(1, keepdims=True)
+        cls = rng.integers(0, 17, k)
+        valid = rng.random(k) < 0.9
+        reach = valid & (rng.random(k) < (0.2 if trial % 5 == 0 else 0.8))
+        args = (jnp.asarray(inter, jnp.float32), jnp.asarray(cls), jnp.asarray(valid), jnp.asarray(reach))
+        t = np.asarray(jp.object_transition(*args), np.float64)
+        op = jp.transition_operator(*args)
+        eye = np.eye(k, dtype=np.float32)
+        np.testing.assert_allclose(np.asarray(apply(op, eye)), t, atol=2e-6)  # every row
+        bel = rng.random((5, k)).astype(np.float32) * reach
+        np.testing.assert_allclose(np.asarray(apply(op, bel)), bel @ t, rtol=1e-5, atol=1e-6)
+        if valid.all():
+            np.testing.assert_allclose(t, ref.transition(inter, cls, reach), atol=2e-6)
