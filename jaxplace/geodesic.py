@@ -92,6 +92,12 @@ BAND = 1
 #: updates) or "transpose" (transpose, run it as a row pass, transpose back).
 COLUMN_PASS = "native"
 
+#: How a pass runs its two sweeps: "interleaved" (one ``fori_loop`` updating lines in
+#: place, both sweeps per step) or "scan" (one ``lax.scan`` per sweep that carries
+#: the previous line and writes fresh lines: less memory traffic per line, more
+#: steps; columns go through a transpose).
+SWEEP = "interleaved"
+
 
 def step_units(shape: tuple[int, int]) -> tuple[int, int]:
     """Integer costs ``(p, q)`` of a diagonal and an orthogonal step on grids of
@@ -192,6 +198,24 @@ def _pass(state: Int[Array, "H2 W2 B"], w_fwd: Array, w_bwd: Array, band: int, a
     return jax.lax.fori_loop(0, n, body, state)
 
 
+def _scan_pass(state: Int[Array, "H2 W2 B"], w_fwd: Array, w_bwd: Array, band: int) -> Array:
+    """Both sweeps over the rows of the padded state, one ``lax.scan`` each."""
+    n = w_fwd.shape[0]
+    o = band + 1
+
+    def sweep(x, w, reverse):
+        def step(prev, xs):
+            cur, w_line = xs
+            new = jnp.pad(_update_line(prev, cur, w_line, band), ((o, o), (0, 0)), constant_values=_UNREACHED)
+            return new, new
+
+        edge = x[o + n] if reverse else x[o - 1]
+        _, lines = jax.lax.scan(step, edge, (x[o : o + n], w), reverse=reverse)
+        return x.at[o : o + n].set(lines)
+
+    return sweep(sweep(state, w_fwd, False), w_bwd, True)
+
+
 #: The four moves whose Bellman condition the stop test checks (each undirected move once).
 _EDGES = ((0, 1), (1, 1), (1, 0), (1, -1))
 
@@ -231,6 +255,10 @@ def _relax(free: Bool[Array, "H W"], state: Int[Array, "B H W"], diag, ortho, ma
 
     def body(carry):
         x, _, rounds = carry
+        if SWEEP == "scan":
+            x = _scan_pass(x, w_down, w_up, band)
+            x = _scan_pass(x.transpose(1, 0, 2), w_right, w_left, band).transpose(1, 0, 2)
+            return x, _unsettled(x, w_edge, o), rounds + 1
         x = _pass(x, w_down, w_up, band, axis=0)
         if COLUMN_PASS == "transpose":
             x = _pass(x.transpose(1, 0, 2), w_right, w_left, band, axis=0).transpose(1, 0, 2)

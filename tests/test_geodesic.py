@@ -202,13 +202,16 @@ def test_maze_with_loops_and_diagonals_is_exact():
     assert_matches_dijkstra(free, sources, 1.0, d)
 
 
-@pytest.mark.parametrize("band,column_pass", [(0, "native"), (2, "transpose"), (3, "native")])
-def test_every_schedule_reaches_the_same_fixed_point(band, column_pass, monkeypatch):
-    """The band and the column-pass layout change only how fast the relaxation
-    converges (the default, band 1 native, runs in every other test); each variant
-    stops at the exact Dijkstra field."""
+@pytest.mark.parametrize(
+    "band,column_pass,sweep", [(0, "native", "interleaved"), (2, "transpose", "interleaved"), (3, "native", "scan")]
+)
+def test_every_schedule_reaches_the_same_fixed_point(band, column_pass, sweep, monkeypatch):
+    """Band, column-pass layout and sweep form change only how fast the relaxation
+    converges (the defaults run in every other test); each variant stops at the
+    exact Dijkstra field."""
     monkeypatch.setattr(geodesic, "BAND", band)
     monkeypatch.setattr(geodesic, "COLUMN_PASS", column_pass)
+    monkeypatch.setattr(geodesic, "SWEEP", sweep)
     rng = np.random.default_rng(40 + band)
     free = perfect_maze(rng, 15)
     free[rng.random(CANVAS) < 0.1] = True
