@@ -33,6 +33,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import jaxplace as jp  # noqa: E402
 from jaxplace import geodesic  # noqa: E402
+from jaxplace.envs.maze import perfect_maze as _perfect_maze  # noqa: E402
 
 NB = geodesic.NEIGHBOURS
 
@@ -53,29 +54,6 @@ def median_time(fn, reps: int, warmup: int = 1) -> float:
 
 def random_map(h: int, w: int, p: float, rng) -> np.ndarray:
     return rng.random((h, w)) >= p
-
-
-def maze(n_cells: int, rng) -> np.ndarray:
-    """Perfect maze (DFS), corridors one cell wide: (2n+1)^2 grid."""
-    size = 2 * n_cells + 1
-    free = np.zeros((size, size), bool)
-    seen = np.zeros((n_cells, n_cells), bool)
-    stack = [(0, 0)]
-    seen[0, 0] = True
-    free[1, 1] = True
-    while stack:
-        r, c = stack[-1]
-        nbrs = [(r + dr, c + dc) for dr, dc in ((0, 1), (1, 0), (0, -1), (-1, 0))]
-        nbrs = [(a, b) for a, b in nbrs if 0 <= a < n_cells and 0 <= b < n_cells and not seen[a, b]]
-        if not nbrs:
-            stack.pop()
-            continue
-        a, b = nbrs[rng.integers(len(nbrs))]
-        seen[a, b] = True
-        free[2 * a + 1, 2 * b + 1] = True
-        free[r + a + 1, c + b + 1] = True
-        stack.append((a, b))
-    return free
 
 
 def sources_on(free: np.ndarray, k: int, rng) -> np.ndarray:
@@ -336,9 +314,9 @@ def main(argv=None) -> int:
     sizes = [(40, 60), (64, 64)] if args.quick else [(40, 60), (64, 64), (256, 256), (512, 512)]
     if "fields" not in skip:
         cases = [(f"random {h}x{w}", random_map(h, w, 0.1, rng)) for h, w in sizes]
-        cases.append(("maze 63x63", maze(31, rng)))
+        cases.append(("maze 63x63", _perfect_maze(31, rng)))
         if not args.quick:
-            cases.append(("maze 127x127", maze(63, rng)))
+            cases.append(("maze 127x127", _perfect_maze(63, rng)))
         results["fields"] = bench_fields(cases, reps=3 if not args.quick else 2, rng=rng)
     if "batch" not in skip:
         batch = args.map_batch or (16384 if gpu else (32 if args.quick else 256))

@@ -24,6 +24,7 @@ from scipy.sparse.csgraph import connected_components
 
 import jaxplace
 from jaxplace import geodesic
+from jaxplace.envs import maze
 
 # shared/ lies beside the checkout (the session's ../shared, CI's copy beside its clone)
 _SHARED = [Path(__file__).resolve().parents[2] / "shared", Path("/work/shared")]
@@ -86,30 +87,7 @@ def pick_sources(rng, free, k=K, p_blocked=0.2):
 
 
 def perfect_maze(rng, n_cells: int) -> np.ndarray:
-    """A (2n+1)x(2n+1) perfect maze by randomised depth-first carving: one path
-    between any two free cells, corridors one cell wide, so paths are long."""
-    size = 2 * n_cells + 1
-    free = np.zeros((size, size), bool)
-    seen = np.zeros((n_cells, n_cells), bool)
-    stack = [(0, 0)]
-    seen[0, 0] = True
-    free[1, 1] = True
-    while stack:
-        i, j = stack[-1]
-        nxt = [
-            (i + di, j + dj)
-            for di, dj in ((0, 1), (1, 0), (0, -1), (-1, 0))
-            if 0 <= i + di < n_cells and 0 <= j + dj < n_cells and not seen[i + di, j + dj]
-        ]
-        if not nxt:
-            stack.pop()
-            continue
-        a, b = nxt[rng.integers(len(nxt))]
-        seen[a, b] = True
-        free[2 * a + 1, 2 * b + 1] = True
-        free[i + a + 1, j + b + 1] = True  # the wall between (i, j) and (a, b)
-        stack.append((a, b))
-    return free
+    return maze.perfect_maze(n_cells, rng)
 
 
 # --------------------------------------------------------------------------- distance fields
