@@ -43,7 +43,11 @@ def main(argv=None):
     ap.add_argument("batch", type=int, nargs="?", default=64)
     ap.add_argument("--reps", type=int, default=5)
     ap.add_argument("--out", type=Path)
+    ap.add_argument("--variants", help="comma list of BAND:COLUMN_PASS:SWEEP (default: all)")
     args = ap.parse_args(argv)
+    variants = VARIANTS
+    if args.variants:
+        variants = [(int(b), c, w) for b, c, w in (v.split(":") for v in args.variants.split(","))]
     rng = np.random.default_rng(0)
     frees = np.stack([random_map(64, 64, 0.1, rng) for _ in range(args.batch)])
     srcs = np.stack([sources_on(f, 14, rng) for f in frees])
@@ -52,7 +56,7 @@ def main(argv=None):
     defaults = (geodesic.BAND, geodesic.COLUMN_PASS, geodesic.SWEEP)
     rows = []
     try:
-        for band, col, sweep in VARIANTS:
+        for band, col, sweep in variants:
             geodesic.BAND, geodesic.COLUMN_PASS, geodesic.SWEEP = band, col, sweep
             # fresh function objects: jit's trace cache is keyed on the function
             one = jax.jit(lambda f, s: geodesic.distance_cells(f, s))
