@@ -84,13 +84,16 @@ _SQRT2_CONVERGENTS = np.array(
 )  # fmt: skip
 
 #: Moves along the line itself that one line update takes (cells each way). Measured
-#: (experiments/tune_geodesic.py): 1 is fastest on CPU and GPU at 64x64; 0 needs ~3x
-#: the rounds, 2 costs more per line than the rounds it saves.
+#: (experiments/tune_geodesic.py): 1 is fastest on the CPU and for batches on an H100
+#: at 64x64; 0 needs ~2-3x the rounds, 2 and 3 cost more per line than the round
+#: they save (2 is faster for one map alone on a GPU: 2.1 vs 3.0 ms).
 BAND = 1
 
 #: How the column pass reaches the columns: "native" (in-place strided column
-#: updates) or "transpose" (transpose, run it as a row pass, transpose back).
-COLUMN_PASS = "native"
+#: updates), "transpose" (transpose, run it as a row pass, transpose back) or "auto":
+#: native on the CPU (0.94 vs 1.37 ms at 64x64), transpose on GPUs (65k vs 47k maps/s
+#: of 64x64 on an H100, where strided columns coalesce badly).
+COLUMN_PASS = "auto"
 
 #: How a pass runs its two sweeps: "interleaved" (one ``fori_loop`` updating lines in
 #: place, both sweeps per step) or "scan" (one ``lax.scan`` per sweep that carries
@@ -249,6 +252,9 @@ def _relax(free: Bool[Array, "H W"], state: Int[Array, "B H W"], diag, ortho, ma
     o = band + 1
     if max_rounds is None:
         max_rounds = h * w  # Bellman-Ford bound; never reached in practice
+    column_pass = COLUMN_PASS
+    if column_pass == "auto":
+        column_pass = "native" if jax.default_backend() == "cpu" else "transpose"
     w_down, w_up, w_right, w_left, w_edge = _sweep_weights(free, diag, ortho, band)
     state = jnp.where(free[None], state, _UNREACHED).astype(jnp.int32).transpose(1, 2, 0)
     padded = jnp.pad(state, ((o, o), (o, o), (0, 0)), constant_values=_UNREACHED)
@@ -260,7 +266,7 @@ def _relax(free: Bool[Array, "H W"], state: Int[Array, "B H W"], diag, ortho, ma
             x = _scan_pass(x.transpose(1, 0, 2), w_right, w_left, band).transpose(1, 0, 2)
             return x, _unsettled(x, w_edge, o), rounds + 1
         x = _pass(x, w_down, w_up, band, axis=0)
-        if COLUMN_PASS == "transpose":
+        if column_pass == "transpose":
             x = _pass(x.transpose(1, 0, 2), w_right, w_left, band, axis=0).transpose(1, 0, 2)
         else:
             x = _pass(x, w_right, w_left, band, axis=1)
