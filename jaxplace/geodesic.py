@@ -37,6 +37,7 @@ compilation serves every map of one padded shape.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import jax
@@ -244,9 +245,44 @@ def _unsettled(state: Int[Array, "H2 W2 B"], w_edge: Int[Array, "4 H W"], o: int
     return jnp.any(bad)
 
 
-def _relax(free: Bool[Array, "H W"], state: Int[Array, "B H W"], diag, ortho, max_rounds: int | None):
+def _relax(free: Bool[Array, "H W"], state: Int[Array, "B H W"], diag: int, ortho: int, max_rounds: int | None):
     """Relax an integer state of [B, H, W] (``_UNREACHED`` = no path yet) to its Bellman
-    fixed point on ``free`` with move costs ``ortho``/``diag``. Returns it and the rounds."""
+    fixed point on ``free`` with move costs ``ortho``/``diag``. Returns it and the rounds.
+
+    Under ``vmap`` (see ``_batched_relax``): states over one shared map join the
+    source axis; over many maps, the CPU runs the maps one after another (1.5-4x the
+    maps/s of a vectorised batch, which outgrows the caches and runs every map for as
+    many rounds as the slowest) and accelerators vectorise them."""
+    # the schedule knobs are part of the key: a changed knob must get a fresh trace
+    return _batched_relax(diag, ortho, max_rounds, (BAND, COLUMN_PASS, SWEEP))(free, state)
+
+
+@functools.cache
+def _batched_relax(diag: int, ortho: int, max_rounds: int | None, schedule: tuple):
+    @jax.custom_batching.custom_vmap
+    def relax(free, state):
+        return _relax_one(free, state, diag, ortho, max_rounds)
+
+    @relax.def_vmap
+    def rule(axis_size, in_batched, free, state):
+        free_batched, state_batched = in_batched
+        if not free_batched:  # one map: the batch joins the sources
+            flat = state.reshape((-1,) + state.shape[2:])
+            out, rounds = relax(free, flat)
+            return (out.reshape(state.shape), jnp.broadcast_to(rounds, (axis_size,))), (True, True)
+        if not state_batched:
+            state = jnp.broadcast_to(state, (axis_size,) + state.shape)
+        if jax.default_backend() == "cpu":
+            out = jax.lax.map(lambda args: relax(*args), (free, state))
+        else:
+            out = jax.vmap(lambda f, x: _relax_one(f, x, diag, ortho, max_rounds))(free, state)
+        return out, (True, True)
+
+    return relax
+
+
+def _relax_one(free: Bool[Array, "H W"], state: Int[Array, "B H W"], diag, ortho, max_rounds: int | None):
+    """``_relax`` for one map."""
     h, w = free.shape
     band = BAND
     o = band + 1

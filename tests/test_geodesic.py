@@ -403,6 +403,25 @@ def test_vmap_over_maps_equals_one_by_one():
         assert_matches_dijkstra(maps[b], srcs[b], float(res[b]), batched[b])
 
 
+@pytest.mark.parametrize("backend_rule", ["cpu", "vectorised"])
+def test_every_batching_rule_equals_one_by_one(backend_rule, monkeypatch):
+    """The custom batching of the relaxation: one shared map with batched sources
+    (they join the source axis), many maps (the CPU maps over them, accelerators
+    vectorise; both rules forced here), and vmap inside vmap."""
+    if backend_rule == "vectorised":
+        monkeypatch.setattr(geodesic.jax, "default_backend", lambda: "gpu")
+    rng = np.random.default_rng(32)
+    maps = np.stack([random_map(rng, CANVAS, b) for b in (0.1, 0.2, 0.3, 0.4)]).reshape(2, 2, *CANVAS)
+    srcs = np.stack([pick_sources(rng, m, k=3) for m in maps.reshape(4, *CANVAS)]).reshape(2, 2, 3, 2)
+    # fresh functions, so each rule is traced here
+    nested = np.asarray(jax.jit(jax.vmap(jax.vmap(lambda f, s: geodesic.geodesic_distance(f, s, 1.0))))(maps, srcs))
+    shared = np.asarray(jax.jit(jax.vmap(lambda s: geodesic.geodesic_distance(maps[0, 0], s, 1.0)))(srcs[0]))
+    for i in range(2):
+        for j in range(2):
+            assert_matches_dijkstra(maps[i, j], srcs[i, j], 1.0, nested[i, j])
+        assert_matches_dijkstra(maps[0, 0], srcs[0, i], 1.0, shared[i])
+
+
 def test_second_call_same_shapes_does_not_recompile():
     rng = np.random.default_rng(41)
     free_a, free_b = random_map(rng, CANVAS, 0.2), random_map(rng, CANVAS, 0.4)
