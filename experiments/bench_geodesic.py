@@ -328,7 +328,7 @@ def main(argv=None) -> int:
     print("\n| part | case | jaxplace | reference | ratio |\n|---|---|---|---|---|")
     for r in results.get("fields", []):
         print(
-            f"| fields | {r['case']} | {r['jaxplace_s'] * 1e3:.2f} ms ({r['iterations']} it) | scipy {r['scipy_dijkstra_s'] * 1e3:.2f} ms | {r['speedup_vs_scipy']:.2f}x |"
+            f"| fields | {r['case']} | {r['jaxplace_s'] * 1e3:.2f} ms ({r['iterations']} rounds) | scipy {r['scipy_dijkstra_s'] * 1e3:.2f} ms | {r['speedup_vs_scipy']:.2f}x |"
         )
     if "map_batch" in results:
         r = results["map_batch"]

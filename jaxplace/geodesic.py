@@ -316,7 +316,7 @@ def _relax_one(free: Bool[Array, "H W"], state: Int[Array, "B H W"], diag, ortho
 
 
 def relax_distance(
-    free: Bool[Array, "H W"], init: Float[Array, "B H W"], max_iterations: int | None = None
+    free: Bool[Array, "H W"], init: Float[Array, "B H W"], max_rounds: int | None = None
 ) -> tuple[Float[Array, "B H W"], Int[Array, ""]]:
     """Distance transform in cells of ``init`` (0 at sources, ``inf`` elsewhere).
 
@@ -324,11 +324,13 @@ def relax_distance(
     of rounds (row pass + column pass) used. Lengths are integers
     ``q*a + p*b`` during the relaxation (see the module docstring) and decoded once:
     ``a + b*p/q``, split as quotient and remainder so that float32 rounds only the sum.
+    ``max_rounds`` caps the rounds (default ``H*W``, the Bellman-Ford bound, never
+    reached); a capped result is an upper bound on every distance, not the field.
     """
     init = jnp.asarray(init, jnp.float32)
     diag, ortho = step_units(free.shape)
     start = jnp.where(init == 0, 0, _UNREACHED).astype(jnp.int32)
-    state, rounds = _relax(free, start, diag, ortho, max_iterations)
+    state, rounds = _relax(free, start, diag, ortho, max_rounds)
     whole = state // ortho
     frac = (state - whole * ortho).astype(jnp.float32) / jnp.float32(ortho)
     return jnp.where(state >= _UNREACHED, _INF, whole.astype(jnp.float32) + frac), rounds
