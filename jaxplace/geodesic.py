@@ -27,8 +27,8 @@ line sweeps:
 
 Measured (``experiments/tune_geodesic.py``, BENCHMARKS.md): this runs a handful of
 cheap fused kernels per line, where the earlier schedule (exact in-row relaxation by
-doubling, float step counts compared through sqrt(2)) ran ~70; on two CPU cores it is
-~20x faster at 64x64.
+doubling, float step counts compared through sqrt(2)) ran ~70: 14 fields of a 64x64
+map take 1.1 ms on two CPU cores instead of 63 ms (4x faster than scipy's Dijkstra).
 
 Static vs dynamic: grid shapes and source counts are static (they set the traced
 shapes); the map, the sources and the resolution are dynamic arrays, so one
