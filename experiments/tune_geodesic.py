@@ -9,9 +9,7 @@ For each variant: one 64x64 map with 14 sources (median ms, rounds), and a batch
 
 import argparse
 import json
-import statistics
 import sys
-import time
 from pathlib import Path
 
 import jax
@@ -22,20 +20,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from jaxplace import geodesic  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_geodesic import random_map, sources_on  # noqa: E402
+from bench_geodesic import median_time, random_map, sources_on  # noqa: E402
 
 VARIANTS = [(band, col, "interleaved") for band in (0, 1, 2) for col in ("native", "transpose")]
 VARIANTS += [(1, "transpose", "scan"), (2, "transpose", "scan")]
-
-
-def timed(fn, *args, reps):
-    jax.block_until_ready(fn(*args))
-    ts = []
-    for _ in range(reps):
-        t = time.perf_counter()
-        jax.block_until_ready(fn(*args))
-        ts.append(time.perf_counter() - t)
-    return statistics.median(ts)
 
 
 def main(argv=None):
@@ -61,8 +49,8 @@ def main(argv=None):
             # fresh function objects: jit's trace cache is keyed on the function
             one = jax.jit(lambda f, s: geodesic.distance_cells(f, s))
             many = jax.jit(jax.vmap(lambda f, s: geodesic.distance_cells(f, s)))
-            t_one = timed(one, fd[0], sd[0], reps=max(args.reps, 20))
-            t_many = timed(many, fd, sd, reps=args.reps)
+            t_one = median_time(lambda: one(fd[0], sd[0]), max(args.reps, 20))
+            t_many = median_time(lambda: many(fd, sd), args.reps)
             rounds = int(one(fd[0], sd[0])[1])
             row = {"band": band, "column_pass": col, "sweep": sweep, "one_map_ms": t_one * 1e3, "rounds": rounds,
                    "maps_per_s": args.batch / t_many, "max_rounds_batch": int(np.max(many(fd, sd)[1]))}  # fmt: skip

@@ -162,22 +162,34 @@ def neighbour_table(free: np.ndarray, index: np.ndarray, cells: np.ndarray) -> n
     return out
 
 
-_distance_cells = jax.jit(geodesic.distance_cells)
 _prepare = jax.jit(prepare, static_argnames=("config", "max_steps", "snap_cells"))
+
+
+@jax.jit
+def _pair_rows(free: Array, sources: Array, cells: Array) -> Array:
+    """Cells [C*B] fields from ``sources`` [C, B, 2], read at ``cells`` [N, 2]: one
+    compiled call, the chunks mapped on the device (no host round trip per chunk)."""
+
+    def chunk(src):
+        d, _ = geodesic.distance_cells(free, src)
+        return d[:, cells[:, 0], cells[:, 1]]
+
+    rows = jax.lax.map(chunk, sources)
+    return rows.reshape((-1, cells.shape[0]))
 
 
 def pair_table(free: np.ndarray, cells: np.ndarray, resolution: float, size: int) -> np.ndarray:
     """All-pairs geodesic metres between ``cells`` (free), padded to ``[size, size]``
     with inf. Exact: one distance transform per source, ``PAIR_BATCH`` at a time."""
     n = len(cells)
+    n_chunks = max(1, -(-size // PAIR_BATCH))  # static per world size: one compilation
+    src = np.full((n_chunks * PAIR_BATCH, 2), -1, np.int32)
+    src[:n] = cells
+    at = np.zeros((size, 2), np.int32)
+    at[:n] = cells
+    d = np.asarray(_pair_rows(free, src.reshape(n_chunks, PAIR_BATCH, 2), at))
     out = np.full((size, size), np.inf, np.float32)
-    for start in range(0, n, PAIR_BATCH):
-        src = np.full((PAIR_BATCH, 2), -1, np.int32)
-        part = cells[start : start + PAIR_BATCH]
-        src[: len(part)] = part
-        d, _ = _distance_cells(free, src)
-        d = np.asarray(d)[: len(part)]
-        out[start : start + len(part), :n] = d[:, cells[:, 0], cells[:, 1]] * np.float32(resolution)
+    out[:n, :n] = d[:n, :n] * np.float32(resolution)
     return out
 
 
