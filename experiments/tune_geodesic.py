@@ -1,10 +1,16 @@
 """Schedule variants of the distance transform on the current device (notes for
-BENCHMARKS.md, which set the defaults in ``jaxplace/geodesic.py``): the in-line band
-(``BAND``), how the column pass reaches the columns (``COLUMN_PASS``) and how a pass
-runs its sweeps (``SWEEP``).
+BENCHMARKS.md, which set the defaults in ``jaxplace/geodesic.py`` and
+``jaxplace/raster.py``).
 
-For each variant: one 64x64 map with 14 sources (median ms, rounds), and a batch of
-64x64 maps (maps/s). Usage: ``python experiments/tune_geodesic.py [BATCH] [--out F]``.
+A variant is ``xla:BAND:COLUMN_PASS:SWEEP`` (the line sweeps: in-line band, how the
+column pass reaches the columns, how a pass runs its sweeps) or
+``raster:BLOCK:WARPS[:SCHEDULE]`` (the Pallas raster kernel: fields per program, warps
+per program, sweep cycle from ``raster.SCHEDULES``; interpreted where there is no GPU, so only for small checks there).
+
+For each variant: one 64x64 map with 14 sources (median ms, rounds) and a batch of
+64x64 maps (maps/s); every variant's batch result is compared bit for bit with the
+first variant's. Usage: ``python experiments/tune_geodesic.py [BATCH] [--variants V,V]
+[--out F]``.
 """
 
 import argparse
@@ -17,13 +23,30 @@ import jax.numpy as jnp
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from jaxplace import geodesic  # noqa: E402
+from jaxplace import geodesic, raster  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_geodesic import median_time, random_map, sources_on  # noqa: E402
 
-VARIANTS = [(band, col, "interleaved") for band in (0, 1, 2) for col in ("native", "transpose")]
-VARIANTS += [(1, "transpose", "scan"), (2, "transpose", "scan")]
+VARIANTS = [f"xla:{band}:{col}:interleaved" for band in (0, 1, 2) for col in ("native", "transpose")]
+VARIANTS += ["xla:1:transpose:scan", "xla:2:transpose:scan"]
+VARIANTS += [f"raster:{b}:{w}" for b, w in ((32, 1), (64, 2), (128, 4))] + ["raster:32:1:rows"]
+
+_KNOBS = [(geodesic, "KERNEL"), (geodesic, "BAND"), (geodesic, "COLUMN_PASS"), (geodesic, "SWEEP")]
+_KNOBS += [(raster, "BLOCK"), (raster, "NUM_WARPS"), (raster, "SCHEDULE")]
+
+
+def apply(variant: str) -> None:
+    kind, *rest = variant.split(":")
+    if kind == "xla":
+        geodesic.KERNEL = "xla"
+        geodesic.BAND, geodesic.COLUMN_PASS, geodesic.SWEEP = int(rest[0]), rest[1], rest[2]
+    elif kind == "raster":
+        geodesic.KERNEL = "raster"
+        raster.BLOCK, raster.NUM_WARPS = int(rest[0]), int(rest[1])
+        raster.SCHEDULE = rest[2] if len(rest) > 2 else "rows+cols"
+    else:
+        raise ValueError(f"unknown variant {variant!r}")
 
 
 def main(argv=None):
@@ -31,37 +54,41 @@ def main(argv=None):
     ap.add_argument("batch", type=int, nargs="?", default=64)
     ap.add_argument("--reps", type=int, default=5)
     ap.add_argument("--out", type=Path)
-    ap.add_argument("--variants", help="comma list of BAND:COLUMN_PASS:SWEEP (default: all)")
+    ap.add_argument("--variants", help="comma list (default: all, see the module docstring)")
     args = ap.parse_args(argv)
-    variants = VARIANTS
-    if args.variants:
-        variants = [(int(b), c, w) for b, c, w in (v.split(":") for v in args.variants.split(","))]
+    variants = args.variants.split(",") if args.variants else VARIANTS
     rng = np.random.default_rng(0)
     frees = np.stack([random_map(64, 64, 0.1, rng) for _ in range(args.batch)])
     srcs = np.stack([sources_on(f, 14, rng) for f in frees])
     fd, sd = jnp.asarray(frees), jnp.asarray(srcs)
     print(f"device {jax.devices()[0].device_kind}, batch {args.batch}", flush=True)
-    defaults = (geodesic.BAND, geodesic.COLUMN_PASS, geodesic.SWEEP)
-    rows = []
+    defaults = [getattr(mod, name) for mod, name in _KNOBS]
+    rows, first = [], None
     try:
-        for band, col, sweep in variants:
-            geodesic.BAND, geodesic.COLUMN_PASS, geodesic.SWEEP = band, col, sweep
+        for variant in variants:
+            apply(variant)
             # fresh function objects: jit's trace cache is keyed on the function
             one = jax.jit(lambda f, s: geodesic.distance_cells(f, s))
             many = jax.jit(jax.vmap(lambda f, s: geodesic.distance_cells(f, s)))
             t_one = median_time(lambda: one(fd[0], sd[0]), max(args.reps, 20))
             t_many = median_time(lambda: many(fd, sd), args.reps)
             rounds = int(one(fd[0], sd[0])[1])
-            row = {"band": band, "column_pass": col, "sweep": sweep, "one_map_ms": t_one * 1e3, "rounds": rounds,
-                   "maps_per_s": args.batch / t_many, "max_rounds_batch": int(np.max(many(fd, sd)[1]))}  # fmt: skip
+            fields, batch_rounds = many(fd, sd)
+            fields = np.asarray(fields)
+            first = fields if first is None else first
+            same = bool(np.array_equal(fields, first))
+            row = {"variant": variant, "one_map_ms": t_one * 1e3, "rounds": rounds, "maps_per_s": args.batch / t_many,
+                   "max_rounds_batch": int(np.max(batch_rounds)), "equal_to_first": same}  # fmt: skip
             rows.append(row)
             print(
-                f"band {band} {col:9s} {sweep:11s}: one map {t_one * 1e3:.2f} ms ({rounds} rounds), "
-                f"batch {args.batch / t_many:,.0f} maps/s",
+                f"{variant:26s}: one map {t_one * 1e3:.2f} ms ({rounds} rounds), "
+                f"batch {args.batch / t_many:,.0f} maps/s (max {row['max_rounds_batch']} rounds), "
+                f"{'equal' if same else 'DIFFERENT'}",
                 flush=True,
             )
     finally:
-        geodesic.BAND, geodesic.COLUMN_PASS, geodesic.SWEEP = defaults
+        for (mod, name), value in zip(_KNOBS, defaults):
+            setattr(mod, name, value)
     if args.out:
         args.out.write_text(
             json.dumps({"device": jax.devices()[0].device_kind, "batch": args.batch, "rows": rows}, indent=1)

@@ -102,6 +102,12 @@ COLUMN_PASS = "auto"
 #: steps; columns go through a transpose).
 SWEEP = "interleaved"
 
+#: Which program relaxes: "xla" (the line sweeps above), "raster" (``raster.py``: one
+#: Pallas kernel of raster sweeps with the previous row in registers; in Pallas's
+#: interpreter where there is no GPU) or "auto": raster on GPUs for grids up to
+#: ``raster.MAX_WIDTH`` wide, xla elsewhere.
+KERNEL = "auto"
+
 
 def step_units(shape: tuple[int, int]) -> tuple[int, int]:
     """Integer costs ``(p, q)`` of a diagonal and an orthogonal step on grids of
@@ -254,7 +260,31 @@ def _relax(free: Bool[Array, "H W"], state: Int[Array, "B H W"], diag: int, orth
     maps/s of a vectorised batch, which outgrows the caches and runs every map for as
     many rounds as the slowest) and accelerators vectorise them."""
     # the schedule knobs are part of the key: a changed knob must get a fresh trace
-    return _batched_relax(diag, ortho, max_rounds, (BAND, COLUMN_PASS, SWEEP))(free, state)
+    return _batched_relax(diag, ortho, max_rounds, (BAND, COLUMN_PASS, SWEEP, KERNEL))(free, state)
+
+
+def _use_raster(shape: tuple[int, ...]) -> bool:
+    from jaxplace import raster
+
+    if KERNEL == "auto":
+        return jax.default_backend() == "gpu" and max(shape[-2:]) <= raster.MAX_WIDTH
+    return KERNEL == "raster"
+
+
+def _raster_relax(free: Bool[Array, "M H W"], state: Int[Array, "M B H W"], diag, ortho, max_rounds):
+    """``_relax`` of M maps with B fields each through ``raster.relax_fields``."""
+    from jaxplace import raster
+
+    m, b, h, w = state.shape
+    if max_rounds is None:
+        max_rounds = h * w
+    code = jax.vmap(raster.move_codes)(free)  # [M, H, W]
+    code = jnp.broadcast_to(code.transpose(1, 2, 0)[..., None], (h, w, m, b)).reshape(h, w, m * b)
+    state = jnp.where(free[:, None], state, _UNREACHED).astype(jnp.int32)
+    lanes = state.transpose(2, 3, 0, 1).reshape(h, w, m * b)
+    out, rounds = raster.relax_fields(code, lanes, diag, ortho, max_rounds, _UNREACHED)
+    out = out.reshape(h, w, m, b).transpose(2, 3, 0, 1)
+    return out, rounds.reshape(m, b).max(axis=1)
 
 
 @functools.cache
@@ -272,7 +302,9 @@ def _batched_relax(diag: int, ortho: int, max_rounds: int | None, schedule: tupl
             return (out.reshape(state.shape), jnp.broadcast_to(rounds, (axis_size,))), (True, True)
         if not state_batched:
             state = jnp.broadcast_to(state, (axis_size,) + state.shape)
-        if jax.default_backend() == "cpu":
+        if _use_raster(free.shape):
+            out = _raster_relax(free, state, diag, ortho, max_rounds)
+        elif jax.default_backend() == "cpu":
             out = jax.lax.map(lambda args: relax(*args), (free, state))
         else:
             out = jax.vmap(lambda f, x: _relax_one(f, x, diag, ortho, max_rounds))(free, state)
@@ -284,6 +316,9 @@ def _batched_relax(diag: int, ortho: int, max_rounds: int | None, schedule: tupl
 def _relax_one(free: Bool[Array, "H W"], state: Int[Array, "B H W"], diag, ortho, max_rounds: int | None):
     """``_relax`` for one map."""
     h, w = free.shape
+    if _use_raster(free.shape):
+        out, rounds = _raster_relax(free[None], state[None], diag, ortho, max_rounds)
+        return out[0], rounds[0]
     band = BAND
     o = band + 1
     if max_rounds is None:

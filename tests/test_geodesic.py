@@ -403,13 +403,17 @@ def test_vmap_over_maps_equals_one_by_one():
         assert_matches_dijkstra(maps[b], srcs[b], float(res[b]), batched[b])
 
 
-@pytest.mark.parametrize("backend_rule", ["cpu", "vectorised"])
+@pytest.mark.parametrize("backend_rule", ["cpu", "vectorised", "raster"])
 def test_every_batching_rule_equals_one_by_one(backend_rule, monkeypatch):
     """The custom batching of the relaxation: one shared map with batched sources
     (they join the source axis), many maps (the CPU maps over them, accelerators
-    vectorise; both rules forced here), and vmap inside vmap."""
+    vectorise or run the raster kernel, here interpreted; each rule forced here),
+    and vmap inside vmap."""
     if backend_rule == "vectorised":
+        monkeypatch.setattr(geodesic, "KERNEL", "xla")
         monkeypatch.setattr(geodesic.jax, "default_backend", lambda: "gpu")
+    if backend_rule == "raster":
+        monkeypatch.setattr(geodesic, "KERNEL", "raster")
     rng = np.random.default_rng(32)
     maps = np.stack([random_map(rng, CANVAS, b) for b in (0.1, 0.2, 0.3, 0.4)]).reshape(2, 2, *CANVAS)
     srcs = np.stack([pick_sources(rng, m, k=3) for m in maps.reshape(4, *CANVAS)]).reshape(2, 2, 3, 2)
