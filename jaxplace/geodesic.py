@@ -103,10 +103,13 @@ COLUMN_PASS = "auto"
 SWEEP = "interleaved"
 
 #: Which program relaxes: "xla" (the line sweeps above), "raster" (``raster.py``: one
-#: Pallas kernel of raster sweeps with the previous row in registers; in Pallas's
-#: interpreter where there is no GPU) or "auto": raster on GPUs for grids up to
-#: ``raster.MAX_WIDTH`` wide, xla elsewhere.
-KERNEL = "auto"
+#: Pallas kernel per batch, raster sweeps with fields in lanes, each program stopping
+#: on its own; in Pallas's interpreter where there is no GPU) or "auto": raster on
+#: GPUs for grids up to ``raster.AUTO_MAX_SIDE`` cells a side, xla elsewhere. Default
+#: "xla": the raster kernel is exact in the interpreter and compiles for sm_90, but
+#: has not yet run on a GPU (BENCHMARKS.md); ``experiments/check_kernels.py`` and
+#: ``experiments/tune_geodesic.py`` are the runs that decide "auto".
+KERNEL = "xla"
 
 
 def step_units(shape: tuple[int, int]) -> tuple[int, int]:
@@ -267,7 +270,7 @@ def _use_raster(shape: tuple[int, ...]) -> bool:
     from jaxplace import raster
 
     if KERNEL == "auto":
-        return jax.default_backend() == "gpu" and max(shape[-2:]) <= raster.MAX_WIDTH
+        return jax.default_backend() == "gpu" and max(shape[-2:]) <= raster.AUTO_MAX_SIDE
     return KERNEL == "raster"
 
 

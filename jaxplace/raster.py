@@ -6,17 +6,23 @@ warp's 32 lanes hold one cell of 32 fields and every load and store is one
 coalesced 128-byte line. Each program owns ``block`` fields and relaxes them to
 their fixed point on its own, from start to stop, in one kernel launch:
 
-* **Sweeps.** A sweep visits the rows in order (down or up) and, inside a row, the
-  cells in order (left to right or right to left), relaxing each cell from the
-  three cells of the previous row and the cell just visited: the classic raster
-  distance transform. The previous row and the running cell stay in registers
-  (the row loop over cells is unrolled, so ``W`` is static and bounded by
-  ``MAX_WIDTH``); the state is read and written once per cell and sweep.
-* **Rounds.** A round is two complementary sweeps (down left-to-right, then up
-  right-to-left: together they relax all eight moves); odd rounds mirror the
-  columns (down right-to-left, up left-to-right), so that paths that turn both
-  ways settle in fewer rounds. A round that changes nothing is a fixed point of
-  the Bellman equations: the loop stops there (``lax.while_loop``, per program).
+* **Sweeps.** A sweep visits the lines (rows or columns) in order and, inside a
+  line, the cells in order, relaxing each cell from the three cells of the
+  previous line and the cell just visited: the classic raster distance transform.
+  The running cell and a window of three cells of the previous line stay in
+  registers, so a cell costs one load of the previous line, one of itself, one of
+  its code byte and one store. Lines are ``fori_loop``s (cells unrolled by 8), with
+  a barrier after each line, since the thread that stores a lane need not be the
+  one that loads it in the next line. (A first version that kept the whole previous
+  line in registers, cells fully unrolled, had not compiled after 10 minutes in
+  Triton 3.9's compiler for a 64x64 grid; this one compiles to sm_90 PTX in ~12 s,
+  both measured on a CPU.)
+* **Rounds.** A round is one cycle of ``SCHEDULE``'s sweeps ("rows+cols": down
+  left-to-right, up right-to-left, then the columns rightwards bottom-to-top and
+  leftwards top-to-bottom); each sweep relaxes four of the eight moves. Once the
+  sweeps since the last change have relaxed all eight moves without changing a cell,
+  the state is the fixed point of the Bellman equations and the program stops
+  (``lax.while_loop``, per program: programs of easy maps stop early).
 * **Moves.** One byte per cell and field codes which incoming moves are allowed
   (bit k: from neighbour ``geodesic.NEIGHBOURS[k]``; free cells, no corner cutting).
 
@@ -26,7 +32,7 @@ the fixed point is the one every other schedule reaches, bit for bit.
 
 Static: the grid shape, ``block``, ``p``, ``q``, ``max_rounds``. Dynamic: the codes
 and the state. On a machine without a GPU the kernel runs in Pallas's interpreter
-(tests); ``geodesic`` uses it on GPUs only.
+(tests); ``geodesic`` runs it where ``geodesic.KERNEL`` says.
 """
 
 from __future__ import annotations
@@ -40,8 +46,10 @@ from jaxtyping import Array, Bool, Int, UInt8
 #: Neighbour offsets (row, col) in bit order; the same order as ``geodesic.NEIGHBOURS``.
 _OFFSETS = ((0, 1), (1, 1), (1, 0), (1, -1), (0, -1), (-1, -1), (-1, 0), (-1, 1))
 
-#: Widest grid the kernel takes (its row loop over cells is unrolled).
-MAX_WIDTH = 128
+#: Largest grid side for which ``geodesic.KERNEL = "auto"`` picks this kernel: one
+#: program runs its fields' cells one after another, so a few big maps would leave
+#: most of a GPU idle, where the XLA line sweeps update whole lines at once.
+AUTO_MAX_SIDE = 128
 
 #: Fields per program (lanes), and warps per program.
 BLOCK = 32
@@ -90,11 +98,24 @@ def _sweep_moves(axis: int, fwd_lines: bool, fwd_cells: bool):
     return (0, back_line), (back_cell, 0)
 
 
-def _kernel(code_ref, state_ref, out_ref, rounds_ref, *, h, w, p, q, max_rounds, unreached, schedule):
+def _unroll(n: int) -> int:
+    """Cells per step of the loop along a line: the largest of 8, 4, 2, 1 dividing n."""
+    return next(u for u in (8, 4, 2, 1) if n % u == 0)
+
+
+def _kernel(code_ref, state_ref, out_ref, rounds_ref, *, h, w, p, q, max_rounds, unreached, schedule, barrier):
     del state_ref  # aliased to out_ref: the kernel updates the state in place
     lanes = out_ref.shape[-1]
     far = jnp.full((lanes,), unreached, jnp.int32)
     every_move = (1 << len(_OFFSETS)) - 1
+
+    def sync():
+        # a line reads what the previous line stored; the lanes of one field may sit
+        # in different threads for a load and a store, so make the stores visible
+        if barrier:
+            from jax.experimental.pallas import triton as pltriton
+
+            pltriton.debug_barrier()
 
     def sweep(axis: int, fwd_lines: bool, fwd_cells: bool):
         """One sweep; returns whether it changed a cell (scalar int32)."""
@@ -103,32 +124,42 @@ def _kernel(code_ref, state_ref, out_ref, rounds_ref, *, h, w, p, q, max_rounds,
         diag_back = (line_off[0] + cell_off[0], line_off[1] + cell_off[1])
         diag_fwd = (line_off[0] - cell_off[0], line_off[1] - cell_off[1])
         b_straight, b_back, b_fwd, b_along = _bit(*line_off), _bit(*diag_back), _bit(*diag_fwd), _bit(*cell_off)
-        back = -1 if fwd_cells else 1  # index step to the previous cell along the line
-        order = range(n_cells) if fwd_cells else range(n_cells - 1, -1, -1)
+        line_step = -1 if fwd_lines else 1  # index step to the previous line
+        fwd = 1 if fwd_cells else -1  # index step to the next cell along the line
+        unroll = _unroll(n_cells)
 
-        def line(t, carry):
-            prev, changed = carry[:-1], carry[-1]
+        def at(line, cell):
+            return (line, cell, slice(None)) if axis == 0 else (cell, line, slice(None))
+
+        def line(t, changed):
             i = t if fwd_lines else n_lines - 1 - t
-            new = list(prev)
-            run = far
-            for j in order:
-                at = (i, j, slice(None)) if axis == 0 else (j, i, slice(None))
-                m = code_ref[at].astype(jnp.int32)
-                old = out_ref[at]
-                c = jnp.minimum(old, jnp.where(m & b_straight, prev[j] + q, unreached))
-                if 0 <= j + back < n_cells:
-                    c = jnp.minimum(c, jnp.where(m & b_back, prev[j + back] + p, unreached))
-                    c = jnp.minimum(c, jnp.where(m & b_along, run + q, unreached))
-                if 0 <= j - back < n_cells:
-                    c = jnp.minimum(c, jnp.where(m & b_fwd, prev[j - back] + p, unreached))
-                changed = jnp.maximum(changed, (c < old).astype(jnp.int32))
-                out_ref[at] = c
-                new[j] = c
-                run = c
-            return (*new, changed)
+            pi = jnp.clip(i + line_step, 0, n_lines - 1)  # moves off the grid have no code bit
 
-        carry = jax.lax.fori_loop(0, n_lines, line, (*([far] * n_cells), jnp.zeros((lanes,), jnp.int32)))
-        return jnp.max(carry[-1])
+            def cells(u, carry):
+                run, prev_back, prev_mid, changed = carry
+                for k in range(unroll):
+                    s = u * unroll + k
+                    j = s if fwd_cells else n_cells - 1 - s
+                    prev_fwd = out_ref[at(pi, jnp.clip(j + fwd, 0, n_cells - 1))]
+                    m = code_ref[at(i, j)].astype(jnp.int32)
+                    old = out_ref[at(i, j)]
+                    c = jnp.minimum(old, jnp.where(m & b_straight, prev_mid + q, unreached))
+                    c = jnp.minimum(c, jnp.where(m & b_back, prev_back + p, unreached))
+                    c = jnp.minimum(c, jnp.where(m & b_fwd, prev_fwd + p, unreached))
+                    c = jnp.minimum(c, jnp.where(m & b_along, run + q, unreached))
+                    changed = jnp.maximum(changed, (c < old).astype(jnp.int32))
+                    out_ref[at(i, j)] = c
+                    run, prev_back, prev_mid = c, prev_mid, prev_fwd
+                return run, prev_back, prev_mid, changed
+
+            first = 0 if fwd_cells else n_cells - 1
+            start = (far, far, out_ref[at(pi, first)], changed)
+            changed = jax.lax.fori_loop(0, n_cells // unroll, cells, start)[-1]
+            sync()
+            return changed
+
+        changed = jax.lax.fori_loop(0, n_lines, line, jnp.zeros((lanes,), jnp.int32))
+        return jnp.max(changed)
 
     def covered(sweep_kind) -> int:  # the moves a sweep relaxes, as code bits
         line_off, cell_off = _sweep_moves(*sweep_kind)
@@ -158,19 +189,29 @@ def _kernel(code_ref, state_ref, out_ref, rounds_ref, *, h, w, p, q, max_rounds,
 
 
 @functools.cache
-def _call(shape, p: int, q: int, max_rounds: int, unreached: int, block: int, schedule: str, interpret: bool):
+def _call(
+    shape, p: int, q: int, max_rounds: int, unreached: int, block: int, warps: int, schedule: str, interpret: bool
+):
     from jax.experimental import pallas as pl
 
     h, w, n = shape
     kernel = functools.partial(
-        _kernel, h=h, w=w, p=p, q=q, max_rounds=max_rounds, unreached=unreached, schedule=SCHEDULES[schedule]
+        _kernel,
+        h=h,
+        w=w,
+        p=p,
+        q=q,
+        max_rounds=max_rounds,
+        unreached=unreached,
+        schedule=SCHEDULES[schedule],
+        barrier=not interpret,
     )
     spec = pl.BlockSpec((h, w, block), lambda f: (0, 0, f))
     params = {}
     if not interpret:
         from jax.experimental.pallas import triton as pltriton
 
-        params["compiler_params"] = pltriton.CompilerParams(num_warps=NUM_WARPS, num_stages=1)
+        params["compiler_params"] = pltriton.CompilerParams(num_warps=warps, num_stages=1)
     return pl.pallas_call(
         kernel,
         out_shape=(jax.ShapeDtypeStruct(shape, jnp.int32), jax.ShapeDtypeStruct((n,), jnp.int32)),
@@ -201,8 +242,6 @@ def relax_fields(
     ``code``: ``move_codes`` of each field's map; cells whose code is 0 (blocked)
     keep their value. ``interpret`` (default: no GPU) runs Pallas's interpreter."""
     h, w, n = state.shape
-    if max(h, w) > MAX_WIDTH:
-        raise ValueError(f"relax_fields: grid {h}x{w} exceeds MAX_WIDTH={MAX_WIDTH}")
     block = BLOCK if block is None else block
     if interpret is None:
         interpret = jax.default_backend() != "gpu"
@@ -210,10 +249,10 @@ def relax_fields(
     if pad:
         code = jnp.pad(code, ((0, 0), (0, 0), (0, pad)))
         state = jnp.pad(state, ((0, 0), (0, 0), (0, pad)), constant_values=unreached)
-    args = (int(p), int(q), int(max_rounds), int(unreached), int(block), SCHEDULE, bool(interpret))
+    args = (int(p), int(q), int(max_rounds), int(unreached), int(block), NUM_WARPS, SCHEDULE, bool(interpret))
     call = _call((h, w, n + pad), *args)
     out, rounds = call(code.astype(jnp.uint8), state.astype(jnp.int32))
     return out[..., :n], rounds[:n]
 
 
-__all__ = ["MAX_WIDTH", "move_codes", "relax_fields"]
+__all__ = ["AUTO_MAX_SIDE", "move_codes", "relax_fields"]

@@ -130,9 +130,17 @@ def test_geodesic_with_raster_kernel_equals_xla_path(monkeypatch):
         np.testing.assert_array_equal(a, b)
 
 
-def test_too_wide_grid_is_refused():
-    n = raster.MAX_WIDTH + 1
-    with pytest.raises(ValueError, match="MAX_WIDTH"):
-        raster.relax_fields(
-            jnp.zeros((2, n, 1), jnp.uint8), jnp.zeros((2, n, 1), jnp.int32), 3, 2, 10, geodesic._UNREACHED
-        )
+@pytest.mark.parametrize("block,warps", [(32, 1), (64, 2)])
+def test_kernel_lowers_to_triton_for_gpus(block, warps, monkeypatch):
+    """The compiled (not interpreted) kernel, barriers included, lowers through
+    Pallas's Triton path for CUDA on this GPU-less machine: every primitive it uses
+    has a Triton lowering (the interpreter accepts more than Triton does)."""
+    monkeypatch.setattr(raster, "NUM_WARPS", warps)
+    shape = (16, 24, 2 * block)
+
+    def f(code, state):
+        return raster.relax_fields(code, state, 7, 5, 100, geodesic._UNREACHED, block=block, interpret=False)
+
+    args = (jax.ShapeDtypeStruct(shape, jnp.uint8), jax.ShapeDtypeStruct(shape, jnp.int32))
+    text = jax.jit(f).trace(*args).lower(lowering_platforms=("cuda",)).as_text()
+    assert "triton" in text
