@@ -359,8 +359,10 @@ def relax_distance(
     """Distance transform in cells of ``init`` (0 at sources, ``inf`` elsewhere).
 
     Returns the field (float32 cells, ``inf`` unreachable or blocked) and the number
-    of rounds (row pass + column pass) used. Lengths are integers
-    ``q*a + p*b`` during the relaxation (see the module docstring) and decoded once:
+    of rounds used (a row pass and a column pass; with ``KERNEL = "raster"``, one
+    cycle of ``raster.SCHEDULE``'s sweeps, the most of any of its programs).
+    Lengths are integers ``q*a + p*b`` during the relaxation (see the module
+    docstring) and decoded once:
     ``a + b*p/q``, split as quotient and remainder so that float32 rounds only the sum.
     ``max_rounds`` caps the rounds (default ``H*W``, the Bellman-Ford bound, never
     reached); a capped result is an upper bound on every distance, not the field.
