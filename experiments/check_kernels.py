@@ -41,6 +41,9 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--out", type=Path)
     args = ap.parse_args(argv)
+    if jax.default_backend() != "gpu":
+        print("check_kernels: no GPU here (tests/test_raster.py checks the kernel in the interpreter)")
+        return 2
     rng = np.random.default_rng(7)
     rows = []
 
