@@ -229,18 +229,28 @@ def _scan_pass(state: Int[Array, "H2 W2 B"], w_fwd: Array, w_bwd: Array, band: i
     return sweep(sweep(state, w_fwd, False), w_bwd, True)
 
 
-#: The four moves whose Bellman condition the stop test checks (each undirected move once).
-_EDGES = ((0, 1), (1, 1), (1, 0), (1, -1))
-
-
-def _edge_weights(free: Bool[Array, "H W"], diag, ortho) -> Int[Array, "4 H W"]:
+def allowed_moves(free: Bool[Array, "H W"]) -> Bool[Array, "8 H W"]:
+    """Whether each move (``NEIGHBOURS`` order) from each cell is allowed: both cells
+    inside and free, and for a diagonal move both orthogonally adjacent cells free.
+    The rule is symmetric: the move from a cell to neighbour k is allowed exactly
+    when the move from that neighbour back is."""
     out = []
-    for dr, dc in _EDGES:
+    for dr, dc in NEIGHBOURS.tolist():
         ok = free & _shift2d(free, dr, dc, False)
         if dr and dc:
             ok = ok & _shift2d(free, dr, 0, False) & _shift2d(free, 0, dc, False)
-        out.append(jnp.where(ok, diag if dr and dc else ortho, _UNREACHED))
-    return jnp.stack(out).astype(jnp.int32)
+        out.append(ok)
+    return jnp.stack(out)
+
+
+#: The four moves whose Bellman condition the stop test checks (each undirected move
+#: once): the first four of ``NEIGHBOURS`` (E, SE, S, SW).
+_EDGES = tuple(map(tuple, NEIGHBOURS[:4].tolist()))
+
+
+def _edge_weights(free: Bool[Array, "H W"], diag, ortho) -> Int[Array, "4 H W"]:
+    cost = jnp.array([ortho if not (dr and dc) else diag for dr, dc in _EDGES], jnp.int32)
+    return jnp.where(allowed_moves(free)[:4], cost[:, None, None], _UNREACHED).astype(jnp.int32)
 
 
 def _unsettled(state: Int[Array, "H2 W2 B"], w_edge: Int[Array, "4 H W"], o: int) -> Array:
@@ -262,6 +272,8 @@ def _relax(free: Bool[Array, "H W"], state: Int[Array, "B H W"], diag: int, orth
     source axis; over many maps, the CPU runs the maps one after another (1.5-4x the
     maps/s of a vectorised batch, which outgrows the caches and runs every map for as
     many rounds as the slowest) and accelerators vectorise them."""
+    if max_rounds is None:
+        max_rounds = free.shape[-2] * free.shape[-1]  # Bellman-Ford bound; never reached in practice
     # the schedule knobs are part of the key: a changed knob must get a fresh trace
     return _batched_relax(diag, ortho, max_rounds, (BAND, COLUMN_PASS, SWEEP, KERNEL))(free, state)
 
@@ -274,13 +286,11 @@ def _use_raster(shape: tuple[int, ...]) -> bool:
     return KERNEL == "raster"
 
 
-def _raster_relax(free: Bool[Array, "M H W"], state: Int[Array, "M B H W"], diag, ortho, max_rounds):
+def _raster_relax(free: Bool[Array, "M H W"], state: Int[Array, "M B H W"], diag, ortho, max_rounds: int):
     """``_relax`` of M maps with B fields each through ``raster.relax_fields``."""
     from jaxplace import raster
 
     m, b, h, w = state.shape
-    if max_rounds is None:
-        max_rounds = h * w
     code = jax.vmap(raster.move_codes)(free)  # [M, H, W]
     code = jnp.broadcast_to(code.transpose(1, 2, 0)[..., None], (h, w, m, b)).reshape(h, w, m * b)
     state = jnp.where(free[:, None], state, _UNREACHED).astype(jnp.int32)
@@ -291,7 +301,7 @@ def _raster_relax(free: Bool[Array, "M H W"], state: Int[Array, "M B H W"], diag
 
 
 @functools.cache
-def _batched_relax(diag: int, ortho: int, max_rounds: int | None, schedule: tuple):
+def _batched_relax(diag: int, ortho: int, max_rounds: int, schedule: tuple):
     @jax.custom_batching.custom_vmap
     def relax(free, state):
         return _relax_one(free, state, diag, ortho, max_rounds)
@@ -316,7 +326,7 @@ def _batched_relax(diag: int, ortho: int, max_rounds: int | None, schedule: tupl
     return relax
 
 
-def _relax_one(free: Bool[Array, "H W"], state: Int[Array, "B H W"], diag, ortho, max_rounds: int | None):
+def _relax_one(free: Bool[Array, "H W"], state: Int[Array, "B H W"], diag, ortho, max_rounds: int):
     """``_relax`` for one map."""
     h, w = free.shape
     if _use_raster(free.shape):
@@ -324,8 +334,6 @@ def _relax_one(free: Bool[Array, "H W"], state: Int[Array, "B H W"], diag, ortho
         return out[0], rounds[0]
     band = BAND
     o = band + 1
-    if max_rounds is None:
-        max_rounds = h * w  # Bellman-Ford bound; never reached in practice
     column_pass = COLUMN_PASS
     if column_pass == "auto":
         column_pass = "native" if jax.default_backend() == "cpu" else "transpose"
@@ -435,14 +443,8 @@ def neighbour_values(
 ) -> tuple[Float[Array, "8 K H W"], Bool[Array, "8 H W"]]:
     """``field`` at each neighbour (SPEC order) of every cell, and whether that move is
     allowed (inside, target free, no corner cutting)."""
-    vals, allowed = [], []
-    for dr, dc in NEIGHBOURS.tolist():
-        vals.append(_shift2d(field, dr, dc, _INF))
-        ok = free & _shift2d(free, dr, dc, False)
-        if dr != 0 and dc != 0:
-            ok = ok & _shift2d(free, dr, 0, False) & _shift2d(free, 0, dc, False)
-        allowed.append(ok)
-    return jnp.stack(vals), jnp.stack(allowed)
+    vals = [_shift2d(field, dr, dc, _INF) for dr, dc in NEIGHBOURS.tolist()]
+    return jnp.stack(vals), allowed_moves(free)
 
 
 def step_field(

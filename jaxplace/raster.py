@@ -43,8 +43,10 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Int, UInt8
 
-#: Neighbour offsets (row, col) in bit order; the same order as ``geodesic.NEIGHBOURS``.
-_OFFSETS = ((0, 1), (1, 1), (1, 0), (1, -1), (0, -1), (-1, -1), (-1, 0), (-1, 1))
+from jaxplace import geodesic
+
+#: Neighbour offsets (row, col) in bit order: ``geodesic.NEIGHBOURS``.
+_OFFSETS = tuple(map(tuple, geodesic.NEIGHBOURS.tolist()))
 
 #: Largest grid side for which ``geodesic.KERNEL = "auto"`` picks this kernel: one
 #: program runs its fields' cells one after another, so a few big maps would leave
@@ -62,20 +64,9 @@ def _bit(dr: int, dc: int) -> int:
 
 def move_codes(free: Bool[Array, "H W"]) -> UInt8[Array, "H W"]:
     """Bit k set where the move from neighbour ``_OFFSETS[k]`` into the cell is
-    allowed: both cells free, and for a diagonal move both cells beside it free."""
-    h, w = free.shape
-    fp = jnp.pad(free, 1, constant_values=False)
-
-    def at(dr, dc):
-        return fp[1 + dr : 1 + dr + h, 1 + dc : 1 + dc + w]
-
-    code = jnp.zeros((h, w), jnp.int32)
-    for k, (dr, dc) in enumerate(_OFFSETS):
-        ok = free & at(dr, dc)
-        if dr and dc:
-            ok = ok & at(dr, 0) & at(0, dc)
-        code = code | jnp.where(ok, 1 << k, 0)
-    return code.astype(jnp.uint8)
+    allowed (``geodesic.allowed_moves``: the rule is symmetric)."""
+    bits = jnp.asarray([1 << k for k in range(len(_OFFSETS))], jnp.int32)[:, None, None]
+    return jnp.sum(jnp.where(geodesic.allowed_moves(free), bits, 0), axis=0).astype(jnp.uint8)
 
 
 #: Sweeps of a cycle, each ``(axis, forward_lines, forward_cells)``: axis 0 visits

@@ -19,6 +19,12 @@ from jaxplace import geodesic, raster
 from jaxplace.envs import maze
 
 
+def decode(state: np.ndarray, q: int) -> np.ndarray:
+    """Integer lengths to cells (``inf`` where unreached), in float64."""
+    state = np.asarray(state).astype(np.int64)
+    return np.where(state >= geodesic._UNREACHED, np.inf, state // q + (state % q) / q)
+
+
 def fields(free: np.ndarray, sources: np.ndarray, **kw):
     """Distance fields in cells through ``relax_fields`` (field axis last), decoded."""
     h, w = free.shape
@@ -30,9 +36,7 @@ def fields(free: np.ndarray, sources: np.ndarray, **kw):
     state, rounds = raster.relax_fields(
         code, jnp.asarray(init), p, q, kw.pop("max_rounds", h * w), geodesic._UNREACHED, **kw
     )
-    state = np.asarray(state).transpose(2, 0, 1).astype(np.int64)
-    d = np.where(state >= geodesic._UNREACHED, np.inf, state // q + (state % q) / q)
-    return d, np.asarray(rounds)
+    return decode(np.asarray(state).transpose(2, 0, 1), q), np.asarray(rounds)
 
 
 def assert_dijkstra(free, sources, d):
@@ -108,9 +112,7 @@ def test_programs_stop_independently():
     assert np.all(rounds[:8] == rounds[0]) and np.all(rounds[8:] == rounds[8])
     state = np.asarray(state)
     for k, free in ((0, open_map), (8, hard)):
-        s = state[..., k].astype(np.int64)
-        d = np.where(s >= geodesic._UNREACHED, np.inf, s // q + (s % q) / q)
-        assert_dijkstra(free, np.array([[1, 1]]), d[None])
+        assert_dijkstra(free, np.array([[1, 1]]), decode(state[..., k], q)[None])
 
 
 def test_geodesic_with_raster_kernel_equals_xla_path(monkeypatch):
