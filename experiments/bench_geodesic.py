@@ -250,12 +250,13 @@ def bench_planner(n_states: int, reps: int, rng, with_numpy: bool = True) -> dic
         ),
     }
 
-    # plain argmax(a @ invD) for the same number of states (no belief at all)
+    # plain argmax(a @ invD) (no belief at all), dense like the utility map above:
+    # on at most 1M states ([states, H*W] floats: 4M states would take 61 GiB)
     inv = fields.inv_dist.reshape(14, -1)
-    a_rand = jnp.asarray(rng.random((n_states, 14)), jnp.float32)
+    a_rand = jnp.asarray(rng.random((n_dense, 14)), jnp.float32)
     plain = jax.jit(lambda a: jnp.argmax(jnp.dot(a, inv, precision=jax.lax.Precision.HIGHEST), axis=1))
     t_plain = median_time(lambda: plain(a_rand), reps)
-    out["plain_argmax_states_per_s"] = n_states / t_plain
+    out["plain_argmax_states_per_s"] = n_dense / t_plain
 
     if with_numpy:
         n_np = min(n_states, 20000)
@@ -298,7 +299,10 @@ def main(argv=None) -> int:
     ap.add_argument("--map-batch", type=int, default=None, help="maps per batch (default: 256 CPU, 16384 GPU)")
     ap.add_argument("--states", type=int, default=None, help="planner states (default: 100k CPU, 4M GPU)")
     ap.add_argument("--skip", default="", help="comma list of parts to skip: fields,batch,planner")
+    ap.add_argument("--kernel", choices=("xla", "raster", "auto"), help="geodesic.KERNEL (default: the library's)")
     args = ap.parse_args(argv)
+    if args.kernel:
+        geodesic.KERNEL = args.kernel
     skip = set(filter(None, args.skip.split(",")))
     rng = np.random.default_rng(0)
     dev = jax.devices()[0]
@@ -308,8 +312,12 @@ def main(argv=None) -> int:
         "host": platform.processor() or platform.machine(),
         "cpu_count": __import__("os").cpu_count(),
         "jax": jax.__version__,
+        "kernel": geodesic.KERNEL,
     }
-    print(f"# bench_geodesic on {info['device']} ({info['cpu_count']} CPUs), jax {info['jax']}", flush=True)
+    print(
+        f"# bench_geodesic on {info['device']} ({info['cpu_count']} CPUs), jax {info['jax']}, kernel {info['kernel']}",
+        flush=True,
+    )
     results: dict = {"machine": info}
     sizes = [(40, 60), (64, 64)] if args.quick else [(40, 60), (64, 64), (256, 256), (512, 512)]
     if "fields" not in skip:

@@ -29,6 +29,7 @@ Measured (``experiments/tune_geodesic.py``, BENCHMARKS.md): this runs a handful 
 cheap fused kernels per line, where the earlier schedule (exact in-row relaxation by
 doubling, float step counts compared through sqrt(2)) ran ~70: 14 fields of a 64x64
 map take 1.1 ms on two CPU cores instead of 63 ms (4x faster than scipy's Dijkstra).
+Large batches on a GPU go through ``raster.py`` instead (``KERNEL``).
 
 Static vs dynamic: grid shapes and source counts are static (they set the traced
 shapes); the map, the sources and the resolution are dynamic arrays, so one
@@ -104,12 +105,13 @@ SWEEP = "interleaved"
 
 #: Which program relaxes: "xla" (the line sweeps above), "raster" (``raster.py``: one
 #: Pallas kernel per batch, raster sweeps with fields in lanes, each program stopping
-#: on its own; in Pallas's interpreter where there is no GPU) or "auto": raster on
-#: GPUs for grids up to ``raster.AUTO_MAX_SIDE`` cells a side, xla elsewhere. Default
-#: "xla": the raster kernel is exact in the interpreter and compiles for sm_90, but
-#: has not yet run on a GPU (BENCHMARKS.md); ``experiments/check_kernels.py`` and
-#: ``experiments/tune_geodesic.py`` are the runs that decide "auto".
-KERNEL = "xla"
+#: on its own; in Pallas's interpreter where there is no GPU) or "auto" (default): raster
+#: on GPUs for calls of at least ``raster.AUTO_MIN_FIELDS`` fields on grids up to
+#: ``raster.AUTO_MAX_SIDE`` cells a side, xla elsewhere (so everything on a CPU, and one
+#: map at a time on a GPU). Measured on an H100 (BENCHMARKS.md): bit for bit the same
+#: fields; 16384 maps of 64x64 with 14 fields each, 178.7k maps/s against 64.4k for
+#: xla; one map alone, 8.3 ms against 3.8 ms.
+KERNEL = "auto"
 
 
 def step_units(shape: tuple[int, int]) -> tuple[int, int]:
@@ -278,11 +280,17 @@ def _relax(free: Bool[Array, "H W"], state: Int[Array, "B H W"], diag: int, orth
     return _batched_relax(diag, ortho, max_rounds, (BAND, COLUMN_PASS, SWEEP, KERNEL))(free, state)
 
 
-def _use_raster(shape: tuple[int, ...]) -> bool:
+def _use_raster(shape: tuple[int, ...], fields: int) -> bool:
+    """Whether ``fields`` fields (static) on grids of ``shape`` go through the raster
+    kernel (``KERNEL``)."""
     from jaxplace import raster
 
     if KERNEL == "auto":
-        return jax.default_backend() == "gpu" and max(shape[-2:]) <= raster.AUTO_MAX_SIDE
+        return (
+            jax.default_backend() == "gpu"
+            and max(shape[-2:]) <= raster.AUTO_MAX_SIDE
+            and fields >= raster.AUTO_MIN_FIELDS
+        )
     return KERNEL == "raster"
 
 
@@ -315,7 +323,7 @@ def _batched_relax(diag: int, ortho: int, max_rounds: int, schedule: tuple):
             return (out.reshape(state.shape), jnp.broadcast_to(rounds, (axis_size,))), (True, True)
         if not state_batched:
             state = jnp.broadcast_to(state, (axis_size,) + state.shape)
-        if _use_raster(free.shape):
+        if _use_raster(free.shape, state.shape[0] * state.shape[1]):
             out = _raster_relax(free, state, diag, ortho, max_rounds)
         elif jax.default_backend() == "cpu":
             out = jax.lax.map(lambda args: relax(*args), (free, state))
@@ -329,7 +337,7 @@ def _batched_relax(diag: int, ortho: int, max_rounds: int, schedule: tuple):
 def _relax_one(free: Bool[Array, "H W"], state: Int[Array, "B H W"], diag, ortho, max_rounds: int):
     """``_relax`` for one map."""
     h, w = free.shape
-    if _use_raster(free.shape):
+    if _use_raster(free.shape, state.shape[0]):
         out, rounds = _raster_relax(free[None], state[None], diag, ortho, max_rounds)
         return out[0], rounds[0]
     band = BAND
@@ -367,8 +375,9 @@ def relax_distance(
     """Distance transform in cells of ``init`` (0 at sources, ``inf`` elsewhere).
 
     Returns the field (float32 cells, ``inf`` unreachable or blocked) and the number
-    of rounds used (a row pass and a column pass; with ``KERNEL = "raster"``, one
-    cycle of ``raster.SCHEDULE``'s sweeps, the most of any of its programs).
+    of rounds used (a row pass and a column pass; where the raster kernel runs, see
+    ``KERNEL``, one cycle of ``raster.SCHEDULE``'s sweeps, the most of any of its
+    programs).
     Lengths are integers ``q*a + p*b`` during the relaxation (see the module
     docstring) and decoded once:
     ``a + b*p/q``, split as quotient and remainder so that float32 rounds only the sum.

@@ -30,6 +30,11 @@ Integer lengths as in ``geodesic``: ``p`` per diagonal, ``q`` per orthogonal ste
 ``UNREACHED`` where no path is known. Every relaxation is an integer add and min, so
 the fixed point is the one every other schedule reaches, bit for bit.
 
+Measured on an H100 (BENCHMARKS.md): bit for bit the XLA path's fields; 16384 maps
+of 64x64 with 14 fields each at 178.7k maps/s, 2.8x the XLA line sweeps in the same
+run; slower than them below ~1-2k maps (``AUTO_MIN_FIELDS``), since one program
+relaxes its fields one cell after another.
+
 Static: the grid shape, ``block``, ``p``, ``q``, ``max_rounds``. Dynamic: the codes
 and the state. On a machine without a GPU the kernel runs in Pallas's interpreter
 (tests); ``geodesic`` runs it where ``geodesic.KERNEL`` says.
@@ -50,8 +55,17 @@ _OFFSETS = tuple(map(tuple, geodesic.NEIGHBOURS.tolist()))
 
 #: Largest grid side for which ``geodesic.KERNEL = "auto"`` picks this kernel: one
 #: program runs its fields' cells one after another, so a few big maps would leave
-#: most of a GPU idle, where the XLA line sweeps update whole lines at once.
+#: most of a GPU idle, where the XLA line sweeps update whole lines at once (batches
+#: of grids above 128 a side have not been measured).
 AUTO_MAX_SIDE = 128
+
+#: Fewest fields in one call (maps x sources) for which ``geodesic.KERNEL = "auto"``
+#: picks this kernel. Measured on an H100 (``experiments/kernel_crossover.py``,
+#: BENCHMARKS.md), 64x64 maps with 14 fields each: the XLA line sweeps are faster up
+#: to 1024 maps (0.41-0.85x at 10 % blocked) and the raster kernel from 4096 maps on
+#: (2.0x at 10 %, 2.7x at 30 %, 6.7x on mazes; 2.8x at 16384 maps); the crossover
+#: lies between. Below it too few programs run to fill the GPU.
+AUTO_MIN_FIELDS = 2048 * 14
 
 #: Fields per program (lanes), and warps per program.
 BLOCK = 32
@@ -246,4 +260,4 @@ def relax_fields(
     return out[..., :n], rounds[:n]
 
 
-__all__ = ["AUTO_MAX_SIDE", "move_codes", "relax_fields"]
+__all__ = ["AUTO_MAX_SIDE", "AUTO_MIN_FIELDS", "move_codes", "relax_fields"]

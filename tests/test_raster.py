@@ -146,3 +146,20 @@ def test_kernel_lowers_to_triton_for_gpus(block, warps, monkeypatch):
     args = (jax.ShapeDtypeStruct(shape, jnp.uint8), jax.ShapeDtypeStruct(shape, jnp.int32))
     text = jax.jit(f).trace(*args).lower(lowering_platforms=("cuda",)).as_text()
     assert "triton" in text
+
+
+def test_auto_picks_raster_only_for_large_calls_on_gpus(monkeypatch):
+    """``KERNEL = "auto"``: the raster kernel only on a GPU, for grids up to
+    ``AUTO_MAX_SIDE`` a side and calls of at least ``AUTO_MIN_FIELDS`` fields; the
+    XLA line sweeps for everything else (one map on a GPU, any call on a CPU)."""
+    monkeypatch.setattr(geodesic, "KERNEL", "auto")
+    big = raster.AUTO_MIN_FIELDS
+    assert not geodesic._use_raster((64, 64), big)  # this machine has no GPU
+    monkeypatch.setattr(jax, "default_backend", lambda: "gpu")
+    assert geodesic._use_raster((64, 64), big)
+    assert not geodesic._use_raster((64, 64), big - 1)
+    assert not geodesic._use_raster((64, 64), 14)
+    assert not geodesic._use_raster((raster.AUTO_MAX_SIDE + 1, 8), big)
+    for kernel, expected in (("xla", False), ("raster", True)):
+        monkeypatch.setattr(geodesic, "KERNEL", kernel)
+        assert geodesic._use_raster((64, 64), 14) is expected
