@@ -62,9 +62,9 @@ AUTO_MAX_SIDE = 128
 #: Fewest fields in one call (maps x sources) for which ``geodesic.KERNEL = "auto"``
 #: picks this kernel. Measured on an H100 (``experiments/kernel_crossover.py``,
 #: BENCHMARKS.md), 64x64 maps with 14 fields each: the XLA line sweeps are faster up
-#: to 1024 maps (0.41-0.85x at 10 % blocked) and the raster kernel from 4096 maps on
-#: (2.0x at 10 %, 2.7x at 30 %, 6.7x on mazes; 2.8x at 16384 maps); the crossover
-#: lies between. Below it too few programs run to fill the GPU.
+#: to 1024 maps (raster 0.41-0.85x at 10 % blocked, 1.06x at 30 %) and the raster
+#: kernel from 2048 maps on (1.5x at 10 % blocked, 1.8x at 30 %, 3.2x on mazes;
+#: 2.0-6.7x at 4096, 2.8x at 16384). Below it too few programs run to fill the GPU.
 AUTO_MIN_FIELDS = 2048 * 14
 
 #: Fields per program (lanes), and warps per program.
