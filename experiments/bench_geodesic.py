@@ -18,6 +18,7 @@ Prints a Markdown table; ``--out`` writes the numbers as JSON.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import platform
 import statistics
@@ -36,6 +37,18 @@ from jaxplace import geodesic  # noqa: E402
 from jaxplace.envs.maze import perfect_maze as _perfect_maze  # noqa: E402
 
 NB = geodesic.NEIGHBOURS
+
+
+@contextlib.contextmanager
+def kernel(name: str):
+    """``geodesic.KERNEL = name`` inside the block, restored after. Functions must be
+    jitted afresh inside it: jit's trace cache is keyed on the function."""
+    saved = geodesic.KERNEL
+    geodesic.KERNEL = name
+    try:
+        yield
+    finally:
+        geodesic.KERNEL = saved
 
 
 def median_time(fn, reps: int, warmup: int = 1) -> float:

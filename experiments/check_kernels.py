@@ -21,19 +21,15 @@ from jaxplace import geodesic  # noqa: E402
 from jaxplace.envs.maze import perfect_maze  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_geodesic import random_map, sources_on  # noqa: E402
+from bench_geodesic import kernel, random_map, sources_on  # noqa: E402
 
 
 def both(fn, *args):
     """``fn(*args)`` under KERNEL="xla" and KERNEL="raster" (fresh jit for each)."""
     out = []
-    saved = geodesic.KERNEL
-    try:
-        for kernel in ("xla", "raster"):
-            geodesic.KERNEL = kernel
+    for name in ("xla", "raster"):
+        with kernel(name):
             out.append(jax.tree.map(np.asarray, jax.jit(lambda *a: fn(*a))(*args)))
-    finally:
-        geodesic.KERNEL = saved
     return out
 
 

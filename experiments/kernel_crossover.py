@@ -24,22 +24,17 @@ from jaxplace import geodesic  # noqa: E402
 from jaxplace.envs.maze import perfect_maze  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_geodesic import median_time, random_map, sources_on  # noqa: E402
+from bench_geodesic import kernel, median_time, random_map, sources_on  # noqa: E402
 
 SIZES = (1, 4, 16, 64, 128, 256, 512, 1024, 2048, 4096, 16384)
 
 
-def time_kernel(kernel: str, frees, srcs, reps: int):
-    saved = geodesic.KERNEL
-    geodesic.KERNEL = kernel
-    try:
-        # a fresh function object per kernel: jit's trace cache is keyed on the function
+def time_kernel(name: str, frees, srcs, reps: int):
+    with kernel(name):
         fn = jax.jit(jax.vmap(lambda f, s: geodesic.distance_cells(f, s)))
         t = median_time(lambda: fn(frees, srcs), reps)
         out, rounds = fn(frees, srcs)
         return t, np.asarray(out), int(np.max(rounds))
-    finally:
-        geodesic.KERNEL = saved
 
 
 def main(argv=None) -> int:

@@ -64,9 +64,7 @@ def sweep(d: np.ndarray, free: np.ndarray, fwd_lines: bool, fwd_cells: bool) -> 
 
 
 def moves(kind) -> set:
-    axis, fwd_lines, fwd_cells = kind
-    line, cell = raster._sweep_moves(axis, fwd_lines, fwd_cells)
-    return {line, cell, (line[0] + cell[0], line[1] + cell[1]), (line[0] - cell[0], line[1] - cell[1])}
+    return set(raster._sweep_moves(*kind))
 
 
 def count(free: np.ndarray, d: np.ndarray, schedule) -> tuple[int, int]:

@@ -95,12 +95,15 @@ SCHEDULE = "rows+cols"
 
 
 def _sweep_moves(axis: int, fwd_lines: bool, fwd_cells: bool):
-    """(previous line offset, previous cell offset) in (row, col) cells."""
+    """The four moves a sweep relaxes, as neighbour offsets (row, col) of the cell:
+    straight from the previous line, along the line from the previous cell, and
+    diagonally from the previous line's cells behind and ahead."""
     back_line = -1 if fwd_lines else 1
     back_cell = -1 if fwd_cells else 1
-    if axis == 0:
-        return (back_line, 0), (0, back_cell)
-    return (0, back_line), (back_cell, 0)
+    line, cell = ((back_line, 0), (0, back_cell)) if axis == 0 else ((0, back_line), (back_cell, 0))
+    diag_back = (line[0] + cell[0], line[1] + cell[1])
+    diag_fwd = (line[0] - cell[0], line[1] - cell[1])
+    return line, cell, diag_back, diag_fwd
 
 
 def _unroll(n: int) -> int:
@@ -125,10 +128,8 @@ def _kernel(code_ref, state_ref, out_ref, rounds_ref, *, h, w, p, q, max_rounds,
     def sweep(axis: int, fwd_lines: bool, fwd_cells: bool):
         """One sweep; returns whether it changed a cell (scalar int32)."""
         n_lines, n_cells = (h, w) if axis == 0 else (w, h)
-        line_off, cell_off = _sweep_moves(axis, fwd_lines, fwd_cells)
-        diag_back = (line_off[0] + cell_off[0], line_off[1] + cell_off[1])
-        diag_fwd = (line_off[0] - cell_off[0], line_off[1] - cell_off[1])
-        b_straight, b_back, b_fwd, b_along = _bit(*line_off), _bit(*diag_back), _bit(*diag_fwd), _bit(*cell_off)
+        straight, along, diag_back, diag_fwd = _sweep_moves(axis, fwd_lines, fwd_cells)
+        b_straight, b_back, b_fwd, b_along = _bit(*straight), _bit(*diag_back), _bit(*diag_fwd), _bit(*along)
         line_step = -1 if fwd_lines else 1  # index step to the previous line
         fwd = 1 if fwd_cells else -1  # index step to the next cell along the line
         unroll = _unroll(n_cells)
@@ -167,10 +168,7 @@ def _kernel(code_ref, state_ref, out_ref, rounds_ref, *, h, w, p, q, max_rounds,
         return jnp.max(changed)
 
     def covered(sweep_kind) -> int:  # the moves a sweep relaxes, as code bits
-        line_off, cell_off = _sweep_moves(*sweep_kind)
-        moves = [line_off, cell_off, tuple(a + b for a, b in zip(line_off, cell_off))]
-        moves.append(tuple(a - b for a, b in zip(line_off, cell_off)))
-        return sum(_bit(*m) for m in moves)
+        return sum(_bit(*m) for m in _sweep_moves(*sweep_kind))
 
     def body(carry):
         # quiet: the moves relaxed by the sweeps since the last change; all of them
