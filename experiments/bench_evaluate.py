@@ -1,4 +1,4 @@
-"""Benchmark: the closed-loop evaluation (issue 3).
+"""Benchmark: the closed-loop evaluation.
 
 Times the default evaluation exactly as ``jaxplace evaluate`` runs it (8 built-in
 homes, 540 trajectories, 6 approaches, 600 s horizon, everything from a fresh
@@ -38,40 +38,39 @@ def main(argv=None) -> int:
     import jax
     import numpy as np
 
-    from jaxplace import evaluate
+    from jaxplace.evaluation import inputs
     from jaxplace.interaction import learn_interaction
-    from jaxplace.params import Params
     from jaxplace.planner import make_model
-    from jaxplace.sim import people, qlearning
-    from jaxplace.sim.config import SimConfig
+    from jaxplace.sim import qlearning, routines, sampling
+    from jaxplace.sim.driver import simulate
     from jaxplace.sim.metrics import METRICS
-    from jaxplace.sim.simulate import simulate
-    from jaxplace.sim.world import build_world
+    from jaxplace.sim.world import build_world, host_tables, with_goal_values
 
     t_import = time.perf_counter()
-    config = SimConfig()
-    loaded = evaluate.load_envs(None)
-    comps = [evaluate.check_env(e, o, lab) for e, o, lab in loaded]
-    wps = [evaluate.load_env_waypoints(e, o, lab, c) for (e, o, lab), c in zip(loaded, comps)]
-    envs = [e for e, _, _ in loaded]
-    training = people.training_sequences(args.seed)
+    envs, _ = inputs.environments(None)
+    protocol = inputs.protocol(None, envs)
+    training = routines.training_sequences(args.seed)
     model = make_model(learn_interaction(training))
     t_setup = time.perf_counter()
-    qms = qlearning.learn_all(envs, training, args.seed, config, wps)
-    t_q = time.perf_counter()
-    world, info = build_world(envs, wps, q_values=[q.values for q in qms], q_log_prior=[q.log_prior for q in qms])
+    world, info = build_world(envs, field_config=protocol.fields)
     jax.block_until_ready(world)
+    tables = [host_tables(world, e) for e in range(len(envs))]
     t_world = time.perf_counter()
-    traj = people.make_trajectories(envs, args.trajectories, args.seed, config, waypoints=wps)
+    qms = qlearning.learn_all(envs, world, training, args.seed, protocol.sampling)
+    world = with_goal_values(world, [q.values for q in qms], [q.log_prior for q in qms])
+    t_q = time.perf_counter()
+    traj = sampling.make_trajectories(
+        envs, args.trajectories, args.seed, protocol.sampling, protocol.max_time, tables=tables
+    )
     t_traj = time.perf_counter()
     sims = []
     result = None
     for _ in range(args.repeat):
         t0 = time.perf_counter()
-        result = simulate(Params(), config, world, traj, model=model, seed=args.seed, chunk=args.chunk)
+        result = simulate(protocol, world, traj, model=model, seed=args.seed, chunk=args.chunk)
         sims.append(time.perf_counter() - t0)
     t_end = time.perf_counter()
-    steps = args.trajectories * config.num_steps
+    steps = args.trajectories * protocol.static.num_steps
     rec = {
         "device": str(jax.devices()[0]),
         "platform": platform.platform(),
@@ -80,14 +79,14 @@ def main(argv=None) -> int:
         "trajectories": args.trajectories,
         "chunk": args.chunk,
         "approaches": 6,
-        "steps_per_trajectory": config.num_steps,
+        "steps_per_trajectory": protocol.static.num_steps,
         "world": {"shape": list(info.shape), "free_cells": list(info.free_cells), "objects": info.num_objects},
         "seconds": {
             "import": round(t_import - t_start, 2),
             "setup": round(t_setup - t_import, 2),
-            "qlearning_values": round(t_q - t_setup, 2),
-            "world_tables": round(t_world - t_q, 2),
-            "trajectories": round(t_traj - t_world, 2),
+            "world_tables": round(t_world - t_setup, 2),
+            "qlearning_values": round(t_q - t_world, 2),
+            "trajectories": round(t_traj - t_q, 2),
             "simulation_runs": [round(s, 2) for s in sims],
             "total_first_run": round(t_traj - t_start + sims[0], 2),
             "total_process": round(t_end - t_start, 2),
@@ -99,13 +98,13 @@ def main(argv=None) -> int:
     }
     s = rec["seconds"]
     print("| stage | seconds |\n|---|---|")
-    for k in ("import", "setup", "qlearning_values", "world_tables", "trajectories"):
+    for k in ("import", "setup", "world_tables", "qlearning_values", "trajectories"):
         print(f"| {k} | {s[k]} |")
     for i, x in enumerate(s["simulation_runs"]):
         print(f"| simulation run {i + 1}{' (incl. compilation)' if i == 0 else ''} | {x} |")
     print(f"| **total, first run** | **{s['total_first_run']}** |")
     print(
-        f"\n{args.trajectories} trajectories x {config.num_steps} steps x 6 approaches on {rec['device']}: "
+        f"\n{args.trajectories} trajectories x {protocol.static.num_steps} steps x 6 approaches on {rec['device']}: "
         f"{rec['trajectory_steps_per_s_last_run']:,} trajectory-steps/s (last run)"
     )
     if args.out:

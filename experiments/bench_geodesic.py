@@ -1,4 +1,4 @@
-"""Benchmark: geodesic distance fields and the planner core (issue 2).
+"""Benchmark: geodesic distance fields and the planner core.
 
 A benchmark, not a test. Everything is measured in ONE run on the machine it runs
 on, each figure next to its reference measured in the same run:
@@ -18,7 +18,6 @@ Prints a Markdown table; ``--out`` writes the numbers as JSON.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import platform
 import statistics
@@ -33,22 +32,10 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import jaxplace as jp  # noqa: E402
-from jaxplace import geodesic  # noqa: E402
+from jaxplace import geodesic, grid  # noqa: E402
 from jaxplace.envs.maze import perfect_maze as _perfect_maze  # noqa: E402
 
-NB = geodesic.NEIGHBOURS
-
-
-@contextlib.contextmanager
-def kernel(name: str):
-    """``geodesic.KERNEL = name`` inside the block, restored after. Functions must be
-    jitted afresh inside it: jit's trace cache is keyed on the function."""
-    saved = geodesic.KERNEL
-    geodesic.KERNEL = name
-    try:
-        yield
-    finally:
-        geodesic.KERNEL = saved
+NB = grid.NEIGHBOURS
 
 
 def median_time(fn, reps: int, warmup: int = 1) -> float:
@@ -98,10 +85,10 @@ def scipy_graph(free: np.ndarray):
 # ----------------------------------------------------------------------------- 1. fields
 
 
-def bench_fields(cases, reps: int, rng) -> list[dict]:
+def bench_fields(cases, reps: int, rng, how: geodesic.Relaxation = geodesic.DEFAULT_RELAXATION) -> list[dict]:
     from scipy.sparse.csgraph import dijkstra
 
-    fields = jax.jit(geodesic.distance_cells)
+    fields = jax.jit(lambda f, s: geodesic.distance_cells(f, s, how=how))
     out = []
     for name, free in cases:
         src = sources_on(free, 14, rng)
@@ -134,12 +121,12 @@ def bench_fields(cases, reps: int, rng) -> list[dict]:
 # ----------------------------------------------------------------------------- 2. batched maps
 
 
-def bench_map_batch(batch: int, reps: int, rng) -> dict:
+def bench_map_batch(batch: int, reps: int, rng, how: geodesic.Relaxation = geodesic.DEFAULT_RELAXATION) -> dict:
     from scipy.sparse.csgraph import dijkstra
 
     frees = np.stack([random_map(64, 64, 0.1, rng) for _ in range(batch)])
     srcs = np.stack([sources_on(f, 14, rng) for f in frees])
-    fn = jax.jit(jax.vmap(geodesic.distance_cells))
+    fn = jax.jit(jax.vmap(lambda f, s: geodesic.distance_cells(f, s, how=how)))
     fd, sd = jnp.asarray(frees), jnp.asarray(srcs)
     t = median_time(lambda: fn(fd, sd), reps)
     # reference: scipy Dijkstra, one map after another (a sample of maps, scaled)
@@ -221,7 +208,7 @@ def numpy_planner(
 
 def bench_planner(n_states: int, reps: int, rng, with_numpy: bool = True) -> dict:
     free = random_map(64, 64, 0.1, rng)
-    lab = np.asarray(geodesic.components(free))
+    lab = np.asarray(grid.components(free))
     main = np.bincount(lab[free]).argmax()
     free = lab == main  # one component
     objs = sources_on(free, 14, rng)
@@ -312,10 +299,9 @@ def main(argv=None) -> int:
     ap.add_argument("--map-batch", type=int, default=None, help="maps per batch (default: 256 CPU, 16384 GPU)")
     ap.add_argument("--states", type=int, default=None, help="planner states (default: 100k CPU, 4M GPU)")
     ap.add_argument("--skip", default="", help="comma list of parts to skip: fields,batch,planner")
-    ap.add_argument("--kernel", choices=("xla", "raster", "auto"), help="geodesic.KERNEL (default: the library's)")
+    ap.add_argument("--kernel", choices=("xla", "raster", "auto"), help="Relaxation.kernel (default: the library's)")
     args = ap.parse_args(argv)
-    if args.kernel:
-        geodesic.KERNEL = args.kernel
+    how = geodesic.DEFAULT_RELAXATION._replace(**({"kernel": args.kernel} if args.kernel else {}))
     skip = set(filter(None, args.skip.split(",")))
     rng = np.random.default_rng(0)
     dev = jax.devices()[0]
@@ -325,7 +311,7 @@ def main(argv=None) -> int:
         "host": platform.processor() or platform.machine(),
         "cpu_count": __import__("os").cpu_count(),
         "jax": jax.__version__,
-        "kernel": geodesic.KERNEL,
+        "kernel": how.kernel,
     }
     print(
         f"# bench_geodesic on {info['device']} ({info['cpu_count']} CPUs), jax {info['jax']}, kernel {info['kernel']}",
@@ -338,10 +324,10 @@ def main(argv=None) -> int:
         cases.append(("maze 63x63", _perfect_maze(31, rng)))
         if not args.quick:
             cases.append(("maze 127x127", _perfect_maze(63, rng)))
-        results["fields"] = bench_fields(cases, reps=3 if not args.quick else 2, rng=rng)
+        results["fields"] = bench_fields(cases, reps=3 if not args.quick else 2, rng=rng, how=how)
     if "batch" not in skip:
         batch = args.map_batch or (16384 if gpu else (32 if args.quick else 256))
-        results["map_batch"] = bench_map_batch(batch, reps=3, rng=rng)
+        results["map_batch"] = bench_map_batch(batch, reps=3, rng=rng, how=how)
     if "planner" not in skip:
         n = args.states or (4_000_000 if gpu else (10_000 if args.quick else 100_000))
         results["planner"] = bench_planner(n, reps=5, rng=rng)

@@ -21,16 +21,20 @@ from jaxplace import geodesic  # noqa: E402
 from jaxplace.envs.maze import perfect_maze  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_geodesic import kernel, random_map, sources_on  # noqa: E402
+from bench_geodesic import random_map, sources_on  # noqa: E402
 
 
 def both(fn, *args):
-    """``fn(*args)`` under KERNEL="xla" and KERNEL="raster" (fresh jit for each)."""
+    """``fn(*args, how=...)`` with the XLA line sweeps and with the raster kernel."""
     out = []
     for name in ("xla", "raster"):
-        with kernel(name):
-            out.append(jax.tree.map(np.asarray, jax.jit(lambda *a: fn(*a))(*args)))
+        how = geodesic.Relaxation(kernel=name)
+        out.append(jax.tree.map(np.asarray, jax.jit(lambda *a, how=how: fn(*a, how=how))(*args)))
     return out
+
+
+def fields_batch(free, src, how):
+    return jax.vmap(lambda f, s: geodesic.distance_cells(f, s, how=how))(free, src)
 
 
 def main(argv=None) -> int:
@@ -51,21 +55,19 @@ def main(argv=None) -> int:
     for density in (0.1, 0.3):
         frees = np.stack([random_map(64, 64, density, rng) for _ in range(256)])
         srcs = np.stack([sources_on(f, 14, rng) for f in frees])
-        (dx, _), (dr, rr) = both(jax.vmap(geodesic.distance_cells), jnp.asarray(frees), jnp.asarray(srcs))
+        (dx, _), (dr, rr) = both(fields_batch, jnp.asarray(frees), jnp.asarray(srcs))
         record(f"256 random 64x64 maps, density {density}", dx, dr, int(rr.max()))
         (dx, _), (dr, rr) = both(geodesic.distance_cells, jnp.asarray(frees[0]), jnp.asarray(srcs[0]))
         record(f"one random 64x64 map, density {density}", dx, dr, int(rr))
     for n in (15, 31):
         mazes = np.stack([perfect_maze(n, rng) for _ in range(16)])
         srcs = np.stack([sources_on(f, 14, rng) for f in mazes])
-        (dx, _), (dr, rr) = both(jax.vmap(geodesic.distance_cells), jnp.asarray(mazes), jnp.asarray(srcs))
+        (dx, _), (dr, rr) = both(fields_batch, jnp.asarray(mazes), jnp.asarray(srcs))
         record(f"16 perfect mazes {mazes.shape[1]}x{mazes.shape[2]}", dx, dr, int(rr.max()))
     for h, w in ((40, 60), (17, 101), (128, 33)):
         free = random_map(h, w, 0.25, rng)
         (dx, _), (dr, rr) = both(geodesic.distance_cells, jnp.asarray(free), jnp.asarray(sources_on(free, 5, rng)))
         record(f"one random {h}x{w} map", dx, dr, int(rr))
-        lx, lr = both(geodesic.components, jnp.asarray(free))
-        record(f"components {h}x{w}", lx, lr)
     ok = all(r["equal"] for r in rows)
     if args.out:
         args.out.write_text(json.dumps({"device": jax.devices()[0].device_kind, "ok": ok, "rows": rows}, indent=1))

@@ -1,8 +1,8 @@
 """Where the raster kernel overtakes the XLA line sweeps on a GPU (sets
-``raster.AUTO_MIN_FIELDS``, the field count from which ``geodesic.KERNEL = "auto"``
+``geodesic.Relaxation.auto_min_fields``, the field count from which ``kernel = "auto"``
 picks the raster kernel; notes in BENCHMARKS.md).
 
-One program of the raster kernel relaxes ``raster.BLOCK`` fields one cell after
+One program of the raster kernel relaxes ``RasterConfig.block`` fields one cell after
 another, so a few fields leave the GPU idle, while the XLA path is launch-bound for
 small batches and memory-bound for large ones. For batches of N maps (14 fields
 each; random 64x64 maps with 10 % and 30 % blocked, perfect 63x63 mazes) this times
@@ -24,17 +24,17 @@ from jaxplace import geodesic  # noqa: E402
 from jaxplace.envs.maze import perfect_maze  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_geodesic import kernel, median_time, random_map, sources_on  # noqa: E402
+from bench_geodesic import median_time, random_map, sources_on  # noqa: E402
 
 SIZES = (1, 4, 16, 64, 128, 256, 512, 1024, 2048, 4096, 16384)
 
 
 def time_kernel(name: str, frees, srcs, reps: int):
-    with kernel(name):
-        fn = jax.jit(jax.vmap(lambda f, s: geodesic.distance_cells(f, s)))
-        t = median_time(lambda: fn(frees, srcs), reps)
-        out, rounds = fn(frees, srcs)
-        return t, np.asarray(out), int(np.max(rounds))
+    how = geodesic.Relaxation(kernel=name)
+    fn = jax.jit(jax.vmap(lambda f, s: geodesic.distance_cells(f, s, how=how)))
+    t = median_time(lambda: fn(frees, srcs), reps)
+    out, rounds = fn(frees, srcs)
+    return t, np.asarray(out), int(np.max(rounds))
 
 
 def main(argv=None) -> int:

@@ -1,6 +1,9 @@
-"""Regenerate the ``mitlab1`` environment and its figures (issue 4).
+"""Regenerate the ``mitlab1`` environment and its figures.
 
-    PYTHONPATH=. python experiments/mitlab_convert.py [--data /work/shared/data/mitlab] [--figures experiments/figures]
+    PYTHONPATH=. python experiments/mitlab_convert.py [--data DIR] [--figures experiments/figures]
+
+``--data`` (default: the copy shipped in ``jaxplace/envs/data/mitlab``) holds
+``subject1/floorplan.png``.
 
 Writes ``jaxplace/envs/data/mitlab1.json`` (the converted subject 1 apartment, with
 ``sensor_ids`` per object and ``waypoints``), ``mitlab1_overlay.png`` (the grid and
@@ -17,7 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxplace import floorplan, mitlab
+from jaxplace.datasets import mitlab
+from jaxplace.formats import floorplan
+from jaxplace.formats.environment import default_waypoints
 from jaxplace.interaction import CLASSES
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -58,18 +63,16 @@ def check(conv: floorplan.Conversion) -> float:
 
 
 def write_env(conv: floorplan.Conversion, data: Path) -> dict:
-    from jaxplace.sim.people import environment_waypoints
-
     obj = conv.env.to_json()
     obj["source"] = (
-        f"MIT PlaceLab subject 1 ({data.name}/subject1/floorplan.png), converted by jaxplace.floorplan with "
+        "MIT PlaceLab subject 1 (mitlab/subject1/floorplan.png), converted by jaxplace.floorplan with "
         "jaxplace/envs/data/mitlab/{subject1_sensors_px.csv, class_map.csv, scale.json}; "
         "regenerate with experiments/mitlab_convert.py"
     )
     obj["metres_per_pixel"] = json.loads((mitlab.DATA_DIR / "scale.json").read_text())["metres_per_pixel"]
     obj["sensor_ids"] = list(conv.sensor_ids)
     obj["dropped_sensors"] = [f"{s.sensor_id} {s.object} ({s.room}): {s.reason}" for s in conv.dropped]
-    obj["waypoints"] = environment_waypoints(conv.env).tolist()
+    obj["waypoints"] = default_waypoints(conv.env).tolist()
     ENV_JSON.write_text(json.dumps(obj, indent=1) + "\n")
     return obj
 
@@ -136,7 +139,10 @@ def heatmap_figure(out: Path) -> dict:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    real, gen = mitlab.interaction_model("mitlab1"), mitlab.interaction_model("generated")
+    from jaxplace.interaction import learn_interaction
+    from jaxplace.sim.routines import training_sequences
+
+    real, gen = mitlab.interaction_model(), learn_interaction(training_sequences(0))
     fig, axes = plt.subplots(1, 3, figsize=(19, 6.5))
     for ax, m, title, cmap, vmin in (
         (axes[0], real, "I learned from subject 1, week 1 (mitlab1)", "viridis", 0.0),
@@ -158,7 +164,7 @@ def heatmap_figure(out: Path) -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--data", type=Path, default=Path(__file__).resolve().parents[2] / "shared" / "data" / "mitlab")
+    ap.add_argument("--data", type=Path, default=mitlab.DATA_DIR)
     ap.add_argument("--figures", type=Path, default=ROOT / "experiments" / "figures")
     args = ap.parse_args()
     args.figures.mkdir(parents=True, exist_ok=True)

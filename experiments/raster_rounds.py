@@ -64,7 +64,7 @@ def sweep(d: np.ndarray, free: np.ndarray, fwd_lines: bool, fwd_cells: bool) -> 
 
 
 def moves(kind) -> set:
-    return set(raster._sweep_moves(*kind))
+    return set(raster.sweep_moves(*kind))
 
 
 def count(free: np.ndarray, d: np.ndarray, schedule) -> tuple[int, int]:

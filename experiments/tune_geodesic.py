@@ -32,21 +32,16 @@ VARIANTS = [f"xla:{band}:{col}:interleaved" for band in (0, 1, 2) for col in ("n
 VARIANTS += ["xla:1:transpose:scan", "xla:2:transpose:scan"]
 VARIANTS += [f"raster:{b}:{w}" for b, w in ((32, 1), (64, 2), (128, 4))] + ["raster:32:1:rows"]
 
-_KNOBS = [(geodesic, "KERNEL"), (geodesic, "BAND"), (geodesic, "COLUMN_PASS"), (geodesic, "SWEEP")]
-_KNOBS += [(raster, "BLOCK"), (raster, "NUM_WARPS"), (raster, "SCHEDULE")]
 
-
-def apply(variant: str) -> None:
+def relaxation(variant: str) -> geodesic.Relaxation:
+    """The ``geodesic.Relaxation`` of a variant name (module doc)."""
     kind, *rest = variant.split(":")
     if kind == "xla":
-        geodesic.KERNEL = "xla"
-        geodesic.BAND, geodesic.COLUMN_PASS, geodesic.SWEEP = int(rest[0]), rest[1], rest[2]
-    elif kind == "raster":
-        geodesic.KERNEL = "raster"
-        raster.BLOCK, raster.NUM_WARPS = int(rest[0]), int(rest[1])
-        raster.SCHEDULE = rest[2] if len(rest) > 2 else "rows+cols"
-    else:
-        raise ValueError(f"unknown variant {variant!r}")
+        return geodesic.Relaxation(kernel="xla", band=int(rest[0]), column_pass=rest[1], sweep=rest[2])
+    if kind == "raster":
+        schedule = rest[2] if len(rest) > 2 else "rows+cols"
+        return geodesic.Relaxation(kernel="raster", raster=raster.RasterConfig(schedule, int(rest[0]), int(rest[1])))
+    raise ValueError(f"unknown variant {variant!r}")
 
 
 def main(argv=None):
@@ -62,33 +57,27 @@ def main(argv=None):
     srcs = np.stack([sources_on(f, 14, rng) for f in frees])
     fd, sd = jnp.asarray(frees), jnp.asarray(srcs)
     print(f"device {jax.devices()[0].device_kind}, batch {args.batch}", flush=True)
-    defaults = [getattr(mod, name) for mod, name in _KNOBS]
     rows, first = [], None
-    try:
-        for variant in variants:
-            apply(variant)
-            # fresh function objects: jit's trace cache is keyed on the function
-            one = jax.jit(lambda f, s: geodesic.distance_cells(f, s))
-            many = jax.jit(jax.vmap(lambda f, s: geodesic.distance_cells(f, s)))
-            t_one = median_time(lambda: one(fd[0], sd[0]), max(args.reps, 20))
-            t_many = median_time(lambda: many(fd, sd), args.reps)
-            rounds = int(one(fd[0], sd[0])[1])
-            fields, batch_rounds = many(fd, sd)
-            fields = np.asarray(fields)
-            first = fields if first is None else first
-            same = bool(np.array_equal(fields, first))
-            row = {"variant": variant, "one_map_ms": t_one * 1e3, "rounds": rounds, "maps_per_s": args.batch / t_many,
-                   "max_rounds_batch": int(np.max(batch_rounds)), "equal_to_first": same}  # fmt: skip
-            rows.append(row)
-            print(
-                f"{variant:26s}: one map {t_one * 1e3:.2f} ms ({rounds} rounds), "
-                f"batch {args.batch / t_many:,.0f} maps/s (max {row['max_rounds_batch']} rounds), "
-                f"{'equal' if same else 'DIFFERENT'}",
-                flush=True,
-            )
-    finally:
-        for (mod, name), value in zip(_KNOBS, defaults):
-            setattr(mod, name, value)
+    for variant in variants:
+        how = relaxation(variant)
+        one = jax.jit(lambda f, s, how=how: geodesic.distance_cells(f, s, how=how))
+        many = jax.jit(jax.vmap(lambda f, s, how=how: geodesic.distance_cells(f, s, how=how)))
+        t_one = median_time(lambda: one(fd[0], sd[0]), max(args.reps, 20))
+        t_many = median_time(lambda: many(fd, sd), args.reps)
+        rounds = int(one(fd[0], sd[0])[1])
+        fields, batch_rounds = many(fd, sd)
+        fields = np.asarray(fields)
+        first = fields if first is None else first
+        same = bool(np.array_equal(fields, first))
+        row = {"variant": variant, "one_map_ms": t_one * 1e3, "rounds": rounds, "maps_per_s": args.batch / t_many,
+               "max_rounds_batch": int(np.max(batch_rounds)), "equal_to_first": same}  # fmt: skip
+        rows.append(row)
+        print(
+            f"{variant:26s}: one map {t_one * 1e3:.2f} ms ({rounds} rounds), "
+            f"batch {args.batch / t_many:,.0f} maps/s (max {row['max_rounds_batch']} rounds), "
+            f"{'equal' if same else 'DIFFERENT'}",
+            flush=True,
+        )
     if args.out:
         args.out.write_text(
             json.dumps({"device": jax.devices()[0].device_kind, "batch": args.batch, "rows": rows}, indent=1)

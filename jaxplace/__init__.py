@@ -1,7 +1,11 @@
 """jaxplace: human-aware placement of service robots, in JAX.
 
-The public face: everything a user needs is re-exported here. Plotting, the CLI and
-the MJX simulation live in their own modules and are imported only when used.
+The public face of the planner core (grid, distance fields, interaction model,
+belief, utility, planner): everything a user of the planner needs is re-exported
+here. The file formats (``jaxplace.formats``), datasets (``jaxplace.datasets``,
+``jaxplace.envs``), the closed-loop simulation (``jaxplace.sim``), the evaluation
+(``jaxplace.evaluation``), the command line and the figures (``jaxplace.plots``)
+live in their own packages and are imported only when used.
 """
 
 from jaxplace.belief import (
@@ -12,15 +16,18 @@ from jaxplace.belief import (
     likelihood,
     log_likelihood,
     prior,
+    significant,
 )
-from jaxplace.candidates import Candidates, prune
+from jaxplace.candidates import Candidates, Pruning, prune
 from jaxplace.geodesic import (
-    components,
+    DEFAULT_RELAXATION,
+    Relaxation,
     geodesic_distance,
     heading_field,
     shortest_path,
     step_field,
 )
+from jaxplace.grid import NEIGHBOURS, allowed_moves, components
 from jaxplace.interaction import (
     ACTIVITIES,
     CLASSES,
@@ -45,6 +52,7 @@ from jaxplace.planner import (
     make_model,
     make_observation,
     make_scene,
+    object_help,
     plan,
     plan_batch,
     plan_states,

@@ -151,19 +151,23 @@ def significance_stats(
 SIGNIFICANCE_RTOL = 1e-5
 
 
-def help_weights(bel: Float[Array, "N K"], reach: Bool[Array, " K"], obj_help: Bool[Array, " K"]) -> Float[Array, " N"]:
-    """``w(n)``: share of helpable objects among the significantly likely ones (SPEC 8).
+def significant(bel: Float[Array, "N K"], reach: Bool[Array, " K"]) -> Bool[Array, "N K"]:
+    """SPEC 8's significant objects of each ``bel^n``: ``bel^n_j > mu_n + sigma_n``
+    over the reachable objects; if none is, every reachable object counts.
 
-    Significant: ``bel^n_j > mu_n + sigma_n`` over reachable objects; if none is, all
-    reachable objects count. 0 where no object is reachable.
-    """
+    Exact ties at the threshold are structural (with two reachable objects the larger
+    belief *is* ``mu + sigma``; likewise any two-valued belief with equal counts), and
+    float32 rounding would put them on either side. A relative margin
+    (``SIGNIFICANCE_RTOL``) makes them not significant, as in exact arithmetic."""
     mu, sigma = significance_stats(bel, reach)
-    # Exact ties at the threshold are structural (with two reachable objects the
-    # larger belief *is* mu + sigma; likewise any two-valued belief with equal
-    # counts), and float32 rounding would put them on either side. A relative
-    # margin makes them not significant, as in exact arithmetic.
     sig = reach[None, :] & (bel > ((mu + sigma) * (1.0 + SIGNIFICANCE_RTOL))[:, None])
-    sig = jnp.where(sig.any(axis=-1, keepdims=True), sig, reach[None, :])
+    return jnp.where(sig.any(axis=-1, keepdims=True), sig, reach[None, :])
+
+
+def help_weights(bel: Float[Array, "N K"], reach: Bool[Array, " K"], obj_help: Bool[Array, " K"]) -> Float[Array, " N"]:
+    """``w(n)``: share of helpable objects among the significantly likely ones
+    (SPEC 8, ``significant``). 0 where no object is reachable."""
+    sig = significant(bel, reach)
     n_sig = sig.sum(axis=-1)
     n_help = (sig & obj_help[None, :]).sum(axis=-1)
     ratio = n_help.astype(bel.dtype) / jnp.maximum(n_sig, 1).astype(bel.dtype)

@@ -22,14 +22,14 @@ of its component beats it strictly in every object reachable there:
 ``U(X) < sum_Y lam_Y U(Y) <= max_Y U(Y)``, so X is never a maximiser; the first
 maximiser of every ``a`` survives whatever else is removed. The weights ``lam`` are
 found by playing the matrix game ``min_j max_Y g_j(Y) - g_j(X)`` with multiplicative
-weights for j and best responses for Y (``HULL_ROUNDS`` rounds, Y among the
-``HULL_SUPPORT`` strongest cells); a cell is removed only if the average of the best
+weights for j and best responses for Y (``Pruning.hull_rounds`` rounds, Y among the
+``Pruning.hull_support`` strongest cells); a cell is removed only if the average of the best
 responses verifiably dominates it, so an unconverged game can only keep a cell, never
 wrongly remove one. On apartment maps this leaves a few dozen cells (the objects and
 a few cells beside clusters of them).
 
 The pruning costs ``O(F^2 K)`` for F free cells: done once per map (and per help
-flags and ``eps_d``), on maps of up to ``MAX_PRUNE_CELLS`` cells; larger maps keep
+flags and ``eps_d``), on maps of up to ``Pruning.max_cells`` cells; larger maps keep
 every free cell as a candidate.
 """
 
@@ -44,9 +44,16 @@ from jaxtyping import Array, Bool, Float, Int
 
 from jaxplace.interaction import NUM_CLASSES
 
-MAX_PRUNE_CELLS = 128 * 128
-HULL_ROUNDS = 256
-HULL_SUPPORT = 128
+
+class Pruning(NamedTuple):
+    """Settings of ``prune`` (host-side; the rules stay exact whatever they are)."""
+
+    hull: bool = True  # also apply the convex-combination rule
+    hull_rounds: int = 256  # rounds of the matrix game per cell
+    hull_support: int = 128  # candidate cells Y of the game (the strongest by sum of g)
+    max_cells: int = 128 * 128  # larger maps keep every free cell (the pruning costs O(F^2 K))
+
+
 _BLOCK = 256
 
 
@@ -124,31 +131,35 @@ def _hull_keep(
 _hull_keep_jit = jax.jit(_hull_keep, static_argnames="rounds")
 
 
-def helpable_objects(obj_class, obj_valid, help_by_class) -> np.ndarray:
-    cls = np.clip(np.asarray(obj_class), 0, NUM_CLASSES - 1)
-    return np.asarray(help_by_class)[cls] & np.asarray(obj_valid)
+def helpable_objects(scene, model) -> np.ndarray:
+    """``planner.object_help`` on the host (bool [K])."""
+    cls = np.clip(np.asarray(scene.obj_class), 0, NUM_CLASSES - 1)
+    own = np.asarray(scene.obj_help)
+    return np.where(own >= 0, own > 0, np.asarray(model.help)[cls]) & np.asarray(scene.obj_valid)
 
 
-def prune(scene, fields, model, *, size: int | None = None, hull: bool = True) -> Candidates:
+def prune(scene, fields, model, *, size: int | None = None, settings: Pruning = Pruning()) -> Candidates:
     """Candidate cells for one scene (host call: it syncs to size the result).
 
     ``size``: pad to this many cells (must hold them all); default: the count
     rounded up to a multiple of 32, so similar maps share compiled shapes.
-    ``hull``: also apply the convex-combination rule (default).
+    ``settings``: the ``Pruning`` rules and bounds.
     """
     free = np.asarray(scene.free)
-    helpable = helpable_objects(scene.obj_class, scene.obj_valid, model.help)
+    helpable = helpable_objects(scene, model)
     k = fields.inv_dist.shape[0]
     inv_all = np.asarray(fields.inv_dist).reshape(k, -1)
-    if free.size <= MAX_PRUNE_CELLS:
+    if free.size <= settings.max_cells:
         keep = np.asarray(_keep_mask_jit(fields.inv_dist, scene.free, fields.label, jnp.asarray(helpable)))
         idx = np.flatnonzero(keep).astype(np.int32)
-        if hull and len(idx) > 1 and helpable.any():
+        if settings.hull and len(idx) > 1 and helpable.any():
             g = np.where(helpable[:, None], inv_all[:, idx], 0.0).T.astype(np.float32)  # [P, K]
             lab = np.asarray(fields.label).reshape(-1)[idx]
-            support = np.argsort(-g.sum(axis=1), kind="stable")[: min(HULL_SUPPORT, len(idx))]
+            support = np.argsort(-g.sum(axis=1), kind="stable")[: min(settings.hull_support, len(idx))]
             kept = np.asarray(
-                _hull_keep_jit(jnp.asarray(g), jnp.asarray(lab), jnp.asarray(support.astype(np.int32)), HULL_ROUNDS)
+                _hull_keep_jit(
+                    jnp.asarray(g), jnp.asarray(lab), jnp.asarray(support.astype(np.int32)), settings.hull_rounds
+                )
             )
             idx = idx[kept]
     else:

@@ -3,7 +3,7 @@
 ``jaxplace plan FILE [--out OUT]``: plan every scenario of a scenario file (see
 ``jaxplace.scenario``) in one batched call; JSON ``{"results": [...]}`` to OUT or
 stdout. ``jaxplace demo [--out PNG]``: the built-in demo figure. ``jaxplace evaluate``:
-the closed-loop comparison of the paper's Table I (``jaxplace.evaluate``).
+the closed-loop comparison of the paper's Table I (``jaxplace.evaluation``).
 
 Bad input prints one line ``jaxplace: error: ...`` on stderr and exits with status
 2, without a traceback and without leaving an output file. The command prints
@@ -19,9 +19,7 @@ import importlib.util
 import json
 import logging
 import os
-import secrets
 import sys
-from pathlib import Path
 
 PROG = "jaxplace"
 EXIT_USAGE = 2
@@ -58,12 +56,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="OUT", help="write the results here instead of stdout")
     d = sub.add_parser("demo", help="plan on the built-in apartment and write a figure like the paper's Fig. 3")
     d.add_argument("--out", metavar="PNG", help="where to write the figure")
-    try:  # light at import time (stdlib only); it sets its own ``func``
-        from jaxplace.evaluate import add_parser as add_evaluate
-    except ImportError:
-        pass
-    else:
-        add_evaluate(sub)
+    from jaxplace.evaluation.cli import add_parser as add_evaluate
+
+    add_evaluate(sub)  # it sets its own ``func``
     return parser
 
 
@@ -93,39 +88,6 @@ def _has_accelerator_plugin() -> bool:
     return bool(entry_points(group="jax_plugins"))
 
 
-def check_writable(path: str) -> None:
-    """Fail before any work if ``path`` cannot be written."""
-    target = Path(path)
-    folder = target.parent
-    if target.is_dir():
-        raise UsageError(f"cannot write {str(path)!r}: it is a directory")
-    if not folder.is_dir():
-        raise UsageError(f"cannot write {str(path)!r}: no folder {str(folder)!r}")
-    if not os.access(folder, os.W_OK):
-        raise UsageError(f"cannot write {str(path)!r}: permission denied")
-
-
-def write_atomic(path: str, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file in the same folder, so a
-    failed run never leaves a partial file."""
-    target = Path(path)
-    folder = target.parent
-    tmp = folder / f".{target.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp"
-    try:
-        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)  # the umask applies, as for open()
-    except OSError as e:
-        raise UsageError(f"cannot write {str(path)!r}: {e.strerror}") from None
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, target)
-    except BaseException as e:
-        Path(tmp).unlink(missing_ok=True)
-        if isinstance(e, OSError):
-            raise UsageError(f"cannot write {str(path)!r}: {e.strerror}") from None
-        raise
-
-
 def format_results(results: list[dict]) -> str:
     """``{"results": [...]}`` with one scenario per line (strict JSON: no NaN)."""
     if not results:
@@ -136,18 +98,19 @@ def format_results(results: list[dict]) -> str:
 
 def cmd_plan(args) -> int:
     from jaxplace.errors import InputError
-    from jaxplace.scenario import load_scenarios, plan_scenarios
+    from jaxplace.formats.files import check_output_file, write_file
+    from jaxplace.formats.scenario import load_scenarios, plan_scenarios
 
-    if args.out:
-        check_writable(args.out)
     try:
+        if args.out is not None:
+            check_output_file(args.out)
         results = plan_scenarios(load_scenarios(args.file))
+        text = format_results(results)
+        if args.out is not None:
+            write_file(args.out, text)
     except InputError as e:
         raise UsageError(str(e)) from None
-    text = format_results(results)
-    if args.out:
-        write_atomic(args.out, text)
-    else:
+    if args.out is None:
         sys.stdout.write(text)
         sys.stdout.flush()
     return 0

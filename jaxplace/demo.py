@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 from pathlib import Path
 from typing import NamedTuple
 
@@ -78,8 +77,8 @@ def compute_demo() -> DemoResult:
     """Plan for the demo scene on the default apartment."""
     import jax
 
-    from jaxplace.environment import to_scene
     from jaxplace.envs import default_environment
+    from jaxplace.formats.environment import to_scene
     from jaxplace.params import FieldConfig, Params
     from jaxplace.planner import make_observation, plan_with_utility, prepare, static_sizes
 
@@ -103,23 +102,6 @@ def compute_demo() -> DemoResult:
     target = tuple(int(x) for x in plan.target)
     path = _path_cells(env.free, env.resolution, target, ROBOT_CELL)
     return DemoResult(env, plan, np.asarray(utility), PERSON_CELL, theta, SPEED, last, ROBOT_CELL, trail, path)
-
-
-def save_figure_atomic(fig, out_path: Path, dpi: int = 150) -> None:
-    """Write a figure as PNG via a temporary file in the same folder and ``os.replace``."""
-    out_path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".jaxplace-", suffix=".png", dir=out_path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            fig.savefig(f, format="png", dpi=dpi)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes it private; give it a normal file's mode
-        os.replace(tmp, out_path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def _metres(cell, r: float) -> str:
@@ -159,9 +141,10 @@ def run_demo(out_path: str | os.PathLike | None = None) -> str:
     """Plan the demo scene, save the figure (PNG) and return the summary text."""
     import matplotlib.pyplot as plt  # picks a non-interactive backend where there is no display
 
+    from jaxplace.formats.files import check_output_file, save_figure
     from jaxplace.plots import plot_plan
 
-    out = Path(DEFAULT_OUT if out_path is None else out_path)
+    out = check_output_file(DEFAULT_OUT if out_path is None else out_path, parents=True)
     res = compute_demo()
     fig = plot_plan(
         res.env,
@@ -175,7 +158,7 @@ def run_demo(out_path: str | os.PathLike | None = None) -> str:
         last_object=res.last_object,
     )
     try:
-        save_figure_atomic(fig, out)
+        save_figure(fig, out)
     finally:
         plt.close(fig)
     return summary(res, out)

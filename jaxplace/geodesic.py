@@ -15,7 +15,7 @@ line sweeps:
 * **A round** is a row pass then a column pass. A pass runs the two opposite sweeps
   of its axis interleaved in one ``lax.fori_loop`` (step t updates line t from line
   t-1 and line n-1-t from line n-t, in place). A line update takes the straight and
-  the two diagonal moves from the previous line plus moves of up to ``BAND`` cells
+  the two diagonal moves from the previous line plus moves of up to ``band`` cells
   along the line itself, all in one fused expression: each sweep settles every path
   whose steps stay in its cone (e.g. S, SE, SW and short E/W detours for the
   downward sweep).
@@ -25,21 +25,19 @@ line sweeps:
   included (where the round count grows with the number of turns of the longest
   path).
 
-Measured (``experiments/tune_geodesic.py``, BENCHMARKS.md): this runs a handful of
-cheap fused kernels per line, where the earlier schedule (exact in-row relaxation by
-doubling, float step counts compared through sqrt(2)) ran ~70: 14 fields of a 64x64
-map take 1.1 ms on two CPU cores instead of 63 ms (4x faster than scipy's Dijkstra).
-Large batches on a GPU go through ``raster.py`` instead (``KERNEL``).
+Large batches on a GPU go through ``raster.py`` instead (``Relaxation.kernel``).
+Moves and components come from ``jaxplace.grid``.
 
-Static vs dynamic: grid shapes and source counts are static (they set the traced
-shapes); the map, the sources and the resolution are dynamic arrays, so one
-compilation serves every map of one padded shape.
+Static vs dynamic: grid shapes, source counts and the ``Relaxation`` settings (which
+program relaxes, and how) are static; the map, the sources and the resolution are
+dynamic arrays, so one compilation serves every map of one padded shape.
 """
 
 from __future__ import annotations
 
 import functools
 import math
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -47,33 +45,17 @@ import numpy as np
 from jax.typing import ArrayLike
 from jaxtyping import Array, Bool, Float, Int
 
-SQRT2 = math.sqrt(2.0)
-
-#: Neighbour order used wherever a tie is broken (SPEC section 1): E, SE, S, SW, W, NW, N, NE.
-NEIGHBOURS = np.array([(0, 1), (1, 1), (1, 0), (1, -1), (0, -1), (-1, -1), (-1, 0), (-1, 1)], dtype=np.int32)
-#: Step length of each neighbour move, in cells.
-STEP_CELLS = np.array([1.0, SQRT2, 1.0, SQRT2, 1.0, SQRT2, 1.0, SQRT2], dtype=np.float32)
+from jaxplace import raster
+from jaxplace.grid import EDGES, NEIGHBOURS, STEP_CELLS, allowed_moves, neighbour_values, shortest_step
 
 _INF = jnp.inf
 
 
-# --------------------------------------------------------------------------- helpers
-
-
-def _shift2d(x: Array, dr: int, dc: int, fill) -> Array:
-    """``y[..., r, c] = x[..., r + dr, c + dc]``, ``fill`` outside the grid."""
-    h, w = x.shape[-2:]
-    pad = [(0, 0)] * (x.ndim - 2) + [(max(-dr, 0), max(dr, 0)), (max(-dc, 0), max(dc, 0))]
-    xp = jnp.pad(x, pad, constant_values=fill)
-    r0, c0 = max(dr, 0), max(dc, 0)
-    return xp[..., r0 : r0 + h, c0 : c0 + w]
-
-
 # --------------------------------------------------------------------------- relaxation
 
-#: "Unreached" and "move not allowed" in the integer state; ``_UNREACHED + _UNREACHED``
+#: "Unreached" and "move not allowed" in the integer state; ``UNREACHED + UNREACHED``
 #: still fits in an int32, so a sum never wraps.
-_UNREACHED = (1 << 30) - 1
+UNREACHED = (1 << 30) - 1
 
 #: Convergents ``(p, q)`` of sqrt(2): a diagonal step costs ``p``, an orthogonal one ``q``.
 _SQRT2_CONVERGENTS = np.array(
@@ -85,33 +67,39 @@ _SQRT2_CONVERGENTS = np.array(
     dtype=np.int32,
 )  # fmt: skip
 
-#: Moves along the line itself that one line update takes (cells each way). Measured
-#: (experiments/tune_geodesic.py): 1 is fastest on the CPU and for batches on an H100
-#: at 64x64; 0 needs ~2-3x the rounds, 2 and 3 cost more per line than the round
-#: they save (2 is faster for one map alone on a GPU: 2.1 vs 3.0 ms).
-BAND = 1
 
-#: How the column pass reaches the columns: "native" (in-place strided column
-#: updates), "transpose" (transpose, run it as a row pass, transpose back) or "auto":
-#: native on the CPU (0.94 vs 1.37 ms at 64x64), transpose on GPUs (65k vs 47k maps/s
-#: of 64x64 on an H100, where strided columns coalesce badly).
-COLUMN_PASS = "auto"
+class Relaxation(NamedTuple):
+    """How the distance transform runs (static, hashable: part of the compiled
+    program, never read from a module global). Every choice reaches the same
+    fixed point bit for bit; they differ in speed only (BENCHMARKS.md).
 
-#: How a pass runs its two sweeps: "interleaved" (one ``fori_loop`` updating lines in
-#: place, both sweeps per step) or "scan" (one ``lax.scan`` per sweep that carries
-#: the previous line and writes fresh lines: less memory traffic per line, more
-#: steps; columns go through a transpose).
-SWEEP = "interleaved"
+    ``kernel``: ``"xla"`` (the line sweeps of the module doc), ``"raster"``
+    (``raster.relax_fields``: one Pallas kernel per batch; Pallas's interpreter where
+    there is no GPU) or ``"auto"``: raster on GPUs for calls of at least
+    ``auto_min_fields`` fields on grids up to ``auto_max_side`` cells a side, xla
+    elsewhere (every call on a CPU, and one map at a time on a GPU, where a few
+    raster programs leave most of the GPU idle).
+    ``band``: moves along the line itself per line update (cells each way; 1 is
+    fastest on CPUs and GPUs at 64x64).
+    ``column_pass``: ``"native"`` (strided in-place column updates), ``"transpose"``
+    (transpose, run as a row pass, transpose back) or ``"auto"``: native on the CPU,
+    transpose on GPUs, where strided columns coalesce badly.
+    ``sweep``: ``"interleaved"`` (one ``fori_loop`` per pass updating lines in place)
+    or ``"scan"`` (one ``lax.scan`` per sweep carrying the previous line).
+    ``raster``: the raster kernel's own settings.
+    """
 
-#: Which program relaxes: "xla" (the line sweeps above), "raster" (``raster.py``: one
-#: Pallas kernel per batch, raster sweeps with fields in lanes, each program stopping
-#: on its own; in Pallas's interpreter where there is no GPU) or "auto" (default): raster
-#: on GPUs for calls of at least ``raster.AUTO_MIN_FIELDS`` fields on grids up to
-#: ``raster.AUTO_MAX_SIDE`` cells a side, xla elsewhere (so everything on a CPU, and one
-#: map at a time on a GPU). Measured on an H100 (BENCHMARKS.md): bit for bit the same
-#: fields; 16384 maps of 64x64 with 14 fields each, 178.7k maps/s against 64.4k for
-#: xla; one map alone, 8.3 ms against 3.8 ms.
-KERNEL = "auto"
+    kernel: str = "auto"
+    band: int = 1
+    column_pass: str = "auto"
+    sweep: str = "interleaved"
+    raster: raster.RasterConfig = raster.RasterConfig()
+    auto_min_fields: int = 2048 * 14
+    auto_max_side: int = 128
+
+
+#: The default settings.
+DEFAULT_RELAXATION = Relaxation()
 
 
 def step_units(shape: tuple[int, int]) -> tuple[int, int]:
@@ -121,7 +109,7 @@ def step_units(shape: tuple[int, int]) -> tuple[int, int]:
     unreached marker. 64x64: 114243/80782 (off by 5e-11 a diagonal step);
     512x512: 3363/2378 (6e-8); 1024x1024: 577/408 (2e-6)."""
     cells = int(shape[0]) * int(shape[1])
-    fits = [(p, q) for p, q in _SQRT2_CONVERGENTS.tolist() if p * (cells + 1) < 0.99 * _UNREACHED]
+    fits = [(p, q) for p, q in _SQRT2_CONVERGENTS.tolist() if p * (cells + 1) < 0.99 * UNREACHED]
     if not fits:
         raise ValueError(f"grid {shape} is too large for int32 path lengths")
     return fits[-1]
@@ -129,7 +117,7 @@ def step_units(shape: tuple[int, int]) -> tuple[int, int]:
 
 def _sweep_weights(free: Bool[Array, "H W"], diag: int, ortho: int, band: int):
     """Move costs for the four sweeps (down, up, right, left) and the four undirected
-    move kinds (E, SE, S, SW), ``_UNREACHED`` where a move is not allowed.
+    move kinds (E, SE, S, SW), ``UNREACHED`` where a move is not allowed.
 
     A sweep updates line i from line i-1 (down, right) or i+1 (up, left); its
     weights are ``[lines, 3 + 2*band, length + 2*band]``: per line, the straight move,
@@ -139,7 +127,7 @@ def _sweep_weights(free: Bool[Array, "H W"], diag: int, ortho: int, band: int):
     Everything is a shift of the four move kinds, which are symmetric."""
     edges = _edge_weights(free, diag, ortho)  # [4, H, W]
     pw = band + 1
-    e = jnp.pad(edges, ((0, 0), (pw, pw), (pw, pw)), constant_values=_UNREACHED)
+    e = jnp.pad(edges, ((0, 0), (pw, pw), (pw, pw)), constant_values=UNREACHED)
     h, w = free.shape
     east, south_east, south, south_west = range(4)
 
@@ -150,8 +138,8 @@ def _sweep_weights(free: Bool[Array, "H W"], diag: int, ortho: int, band: int):
         out = []
         lo = hi = jnp.zeros((h, w), jnp.int32)
         for m in range(1, band + 1):
-            lo = jnp.minimum(lo + (at(kind, 0, -m) if axis == 1 else at(kind, -m, 0)), _UNREACHED)
-            hi = jnp.minimum(hi + (at(kind, 0, m - 1) if axis == 1 else at(kind, m - 1, 0)), _UNREACHED)
+            lo = jnp.minimum(lo + (at(kind, 0, -m) if axis == 1 else at(kind, -m, 0)), UNREACHED)
+            hi = jnp.minimum(hi + (at(kind, 0, m - 1) if axis == 1 else at(kind, m - 1, 0)), UNREACHED)
             out += [lo, hi]
         return out
 
@@ -165,7 +153,7 @@ def _sweep_weights(free: Bool[Array, "H W"], diag: int, ortho: int, band: int):
         x = jnp.stack(moves)  # [M, H, W]
         if columns:
             x = x.transpose(0, 2, 1)
-        x = jnp.pad(x, ((0, 0), (0, 0), (band, band)), constant_values=_UNREACHED)
+        x = jnp.pad(x, ((0, 0), (0, 0), (band, band)), constant_values=UNREACHED)
         return x.transpose(1, 0, 2)
 
     return lay(down, False), lay(up, False), lay(right, True), lay(left, True), edges
@@ -221,7 +209,7 @@ def _scan_pass(state: Int[Array, "H2 W2 B"], w_fwd: Array, w_bwd: Array, band: i
     def sweep(x, w, reverse):
         def step(prev, xs):
             cur, w_line = xs
-            new = jnp.pad(_update_line(prev, cur, w_line, band), ((o, o), (0, 0)), constant_values=_UNREACHED)
+            new = jnp.pad(_update_line(prev, cur, w_line, band), ((o, o), (0, 0)), constant_values=UNREACHED)
             return new, new
 
         edge = x[o + n] if reverse else x[o - 1]
@@ -231,28 +219,9 @@ def _scan_pass(state: Int[Array, "H2 W2 B"], w_fwd: Array, w_bwd: Array, band: i
     return sweep(sweep(state, w_fwd, False), w_bwd, True)
 
 
-def allowed_moves(free: Bool[Array, "H W"]) -> Bool[Array, "8 H W"]:
-    """Whether each move (``NEIGHBOURS`` order) from each cell is allowed: both cells
-    inside and free, and for a diagonal move both orthogonally adjacent cells free.
-    The rule is symmetric: the move from a cell to neighbour k is allowed exactly
-    when the move from that neighbour back is."""
-    out = []
-    for dr, dc in NEIGHBOURS.tolist():
-        ok = free & _shift2d(free, dr, dc, False)
-        if dr and dc:
-            ok = ok & _shift2d(free, dr, 0, False) & _shift2d(free, 0, dc, False)
-        out.append(ok)
-    return jnp.stack(out)
-
-
-#: The four moves whose Bellman condition the stop test checks (each undirected move
-#: once): the first four of ``NEIGHBOURS`` (E, SE, S, SW).
-_EDGES = tuple(map(tuple, NEIGHBOURS[:4].tolist()))
-
-
 def _edge_weights(free: Bool[Array, "H W"], diag, ortho) -> Int[Array, "4 H W"]:
-    cost = jnp.array([ortho if not (dr and dc) else diag for dr, dc in _EDGES], jnp.int32)
-    return jnp.where(allowed_moves(free)[:4], cost[:, None, None], _UNREACHED).astype(jnp.int32)
+    cost = jnp.array([ortho if not (dr and dc) else diag for dr, dc in EDGES], jnp.int32)
+    return jnp.where(allowed_moves(free)[:4], cost[:, None, None], UNREACHED).astype(jnp.int32)
 
 
 def _unsettled(state: Int[Array, "H2 W2 B"], w_edge: Int[Array, "4 H W"], o: int) -> Array:
@@ -260,14 +229,21 @@ def _unsettled(state: Int[Array, "H2 W2 B"], w_edge: Int[Array, "4 H W"], o: int
     h, w = w_edge.shape[1:]
     core = state[o : o + h, o : o + w]
     bad = jnp.zeros(core.shape, bool)
-    for (dr, dc), we in zip(_EDGES, w_edge):
+    for (dr, dc), we in zip(EDGES, w_edge):
         nb = state[o + dr : o + dr + h, o + dc : o + dc + w]
         bad = bad | (jnp.abs(core - nb) > we[..., None])
     return jnp.any(bad)
 
 
-def _relax(free: Bool[Array, "H W"], state: Int[Array, "B H W"], diag: int, ortho: int, max_rounds: int | None):
-    """Relax an integer state of [B, H, W] (``_UNREACHED`` = no path yet) to its Bellman
+def _relax(
+    free: Bool[Array, "H W"],
+    state: Int[Array, "B H W"],
+    diag: int,
+    ortho: int,
+    max_rounds: int | None,
+    how: Relaxation,
+):
+    """Relax an integer state of [B, H, W] (``UNREACHED`` = no path yet) to its Bellman
     fixed point on ``free`` with move costs ``ortho``/``diag``. Returns it and the rounds.
 
     Under ``vmap`` (see ``_batched_relax``): states over one shared map join the
@@ -276,43 +252,36 @@ def _relax(free: Bool[Array, "H W"], state: Int[Array, "B H W"], diag: int, orth
     many rounds as the slowest) and accelerators vectorise them."""
     if max_rounds is None:
         max_rounds = free.shape[-2] * free.shape[-1]  # Bellman-Ford bound; never reached in practice
-    # the schedule knobs are part of the key: a changed knob must get a fresh trace
-    return _batched_relax(diag, ortho, max_rounds, (BAND, COLUMN_PASS, SWEEP, KERNEL))(free, state)
+    return _batched_relax(diag, ortho, max_rounds, how)(free, state)
 
 
-def _use_raster(shape: tuple[int, ...], fields: int) -> bool:
+def uses_raster(shape: tuple[int, ...], fields: int, how: Relaxation) -> bool:
     """Whether ``fields`` fields (static) on grids of ``shape`` go through the raster
-    kernel (``KERNEL``)."""
-    from jaxplace import raster
-
-    if KERNEL == "auto":
-        return (
-            jax.default_backend() == "gpu"
-            and max(shape[-2:]) <= raster.AUTO_MAX_SIDE
-            and fields >= raster.AUTO_MIN_FIELDS
-        )
-    return KERNEL == "raster"
+    kernel (``how.kernel``)."""
+    if how.kernel == "auto":
+        return jax.default_backend() == "gpu" and max(shape[-2:]) <= how.auto_max_side and fields >= how.auto_min_fields
+    return how.kernel == "raster"
 
 
-def _raster_relax(free: Bool[Array, "M H W"], state: Int[Array, "M B H W"], diag, ortho, max_rounds: int):
+def _raster_relax(
+    free: Bool[Array, "M H W"], state: Int[Array, "M B H W"], diag, ortho, max_rounds: int, how: Relaxation
+):
     """``_relax`` of M maps with B fields each through ``raster.relax_fields``."""
-    from jaxplace import raster
-
     m, b, h, w = state.shape
     code = jax.vmap(raster.move_codes)(free)  # [M, H, W]
     code = jnp.broadcast_to(code.transpose(1, 2, 0)[..., None], (h, w, m, b)).reshape(h, w, m * b)
-    state = jnp.where(free[:, None], state, _UNREACHED).astype(jnp.int32)
+    state = jnp.where(free[:, None], state, UNREACHED).astype(jnp.int32)
     lanes = state.transpose(2, 3, 0, 1).reshape(h, w, m * b)
-    out, rounds = raster.relax_fields(code, lanes, diag, ortho, max_rounds, _UNREACHED)
+    out, rounds = raster.relax_fields(code, lanes, diag, ortho, max_rounds, UNREACHED, config=how.raster)
     out = out.reshape(h, w, m, b).transpose(2, 3, 0, 1)
     return out, rounds.reshape(m, b).max(axis=1)
 
 
 @functools.cache
-def _batched_relax(diag: int, ortho: int, max_rounds: int, schedule: tuple):
+def _batched_relax(diag: int, ortho: int, max_rounds: int, how: Relaxation):
     @jax.custom_batching.custom_vmap
     def relax(free, state):
-        return _relax_one(free, state, diag, ortho, max_rounds)
+        return _relax_one(free, state, diag, ortho, max_rounds, how)
 
     @relax.def_vmap
     def rule(axis_size, in_batched, free, state):
@@ -323,35 +292,35 @@ def _batched_relax(diag: int, ortho: int, max_rounds: int, schedule: tuple):
             return (out.reshape(state.shape), jnp.broadcast_to(rounds, (axis_size,))), (True, True)
         if not state_batched:
             state = jnp.broadcast_to(state, (axis_size,) + state.shape)
-        if _use_raster(free.shape, state.shape[0] * state.shape[1]):
-            out = _raster_relax(free, state, diag, ortho, max_rounds)
+        if uses_raster(free.shape, state.shape[0] * state.shape[1], how):
+            out = _raster_relax(free, state, diag, ortho, max_rounds, how)
         elif jax.default_backend() == "cpu":
             out = jax.lax.map(lambda args: relax(*args), (free, state))
         else:
-            out = jax.vmap(lambda f, x: _relax_one(f, x, diag, ortho, max_rounds))(free, state)
+            out = jax.vmap(lambda f, x: _relax_one(f, x, diag, ortho, max_rounds, how))(free, state)
         return out, (True, True)
 
     return relax
 
 
-def _relax_one(free: Bool[Array, "H W"], state: Int[Array, "B H W"], diag, ortho, max_rounds: int):
+def _relax_one(free: Bool[Array, "H W"], state: Int[Array, "B H W"], diag, ortho, max_rounds: int, how: Relaxation):
     """``_relax`` for one map."""
     h, w = free.shape
-    if _use_raster(free.shape, state.shape[0]):
-        out, rounds = _raster_relax(free[None], state[None], diag, ortho, max_rounds)
+    if uses_raster(free.shape, state.shape[0], how):
+        out, rounds = _raster_relax(free[None], state[None], diag, ortho, max_rounds, how)
         return out[0], rounds[0]
-    band = BAND
+    band = how.band
     o = band + 1
-    column_pass = COLUMN_PASS
+    column_pass = how.column_pass
     if column_pass == "auto":
         column_pass = "native" if jax.default_backend() == "cpu" else "transpose"
     w_down, w_up, w_right, w_left, w_edge = _sweep_weights(free, diag, ortho, band)
-    state = jnp.where(free[None], state, _UNREACHED).astype(jnp.int32).transpose(1, 2, 0)
-    padded = jnp.pad(state, ((o, o), (o, o), (0, 0)), constant_values=_UNREACHED)
+    state = jnp.where(free[None], state, UNREACHED).astype(jnp.int32).transpose(1, 2, 0)
+    padded = jnp.pad(state, ((o, o), (o, o), (0, 0)), constant_values=UNREACHED)
 
     def body(carry):
         x, _, rounds = carry
-        if SWEEP == "scan":
+        if how.sweep == "scan":
             x = _scan_pass(x, w_down, w_up, band)
             x = _scan_pass(x.transpose(1, 0, 2), w_right, w_left, band).transpose(1, 0, 2)
             return x, _unsettled(x, w_edge, o), rounds + 1
@@ -370,40 +339,38 @@ def _relax_one(free: Bool[Array, "H W"], state: Int[Array, "B H W"], diag, ortho
 
 
 def relax_distance(
-    free: Bool[Array, "H W"], init: Float[Array, "B H W"], max_rounds: int | None = None
+    free: Bool[Array, "H W"],
+    init: Float[Array, "B H W"],
+    max_rounds: int | None = None,
+    *,
+    how: Relaxation = DEFAULT_RELAXATION,
 ) -> tuple[Float[Array, "B H W"], Int[Array, ""]]:
     """Distance transform in cells of ``init`` (0 at sources, ``inf`` elsewhere).
 
     Returns the field (float32 cells, ``inf`` unreachable or blocked) and the number
-    of rounds used (a row pass and a column pass; where the raster kernel runs, see
-    ``KERNEL``, one cycle of ``raster.SCHEDULE``'s sweeps, the most of any of its
-    programs).
+    of rounds used (a row pass and a column pass; where the raster kernel runs, one
+    cycle of its sweeps, the most of any of its programs).
     Lengths are integers ``q*a + p*b`` during the relaxation (see the module
     docstring) and decoded once:
     ``a + b*p/q``, split as quotient and remainder so that float32 rounds only the sum.
     ``max_rounds`` caps the rounds (default ``H*W``, the Bellman-Ford bound, never
     reached); a capped result is an upper bound on every distance, not the field.
+    ``how`` (static): which program relaxes (``Relaxation``).
     """
     init = jnp.asarray(init, jnp.float32)
     diag, ortho = step_units(free.shape)
-    start = jnp.where(init == 0, 0, _UNREACHED).astype(jnp.int32)
-    state, rounds = _relax(free, start, diag, ortho, max_rounds)
+    start = jnp.where(init == 0, 0, UNREACHED).astype(jnp.int32)
+    state, rounds = _relax(free, start, diag, ortho, max_rounds, how)
     whole = state // ortho
     frac = (state - whole * ortho).astype(jnp.float32) / jnp.float32(ortho)
-    return jnp.where(state >= _UNREACHED, _INF, whole.astype(jnp.float32) + frac), rounds
-
-
-def relax_labels(free: Bool[Array, "H W"], init: Int[Array, "B H W"]) -> Int[Array, "B H W"]:
-    """Min-label propagation over the same moves (zero costs); labels below 2**30."""
-    lab, _ = _relax(free, jnp.asarray(init, jnp.int32), 0, 0, None)
-    return lab
+    return jnp.where(state >= UNREACHED, _INF, whole.astype(jnp.float32) + frac), rounds
 
 
 # --------------------------------------------------------------------------- public API
 
 
 def distance_cells(
-    free: Bool[ArrayLike, "H W"], sources: Int[ArrayLike, "K 2"]
+    free: Bool[ArrayLike, "H W"], sources: Int[ArrayLike, "K 2"], *, how: Relaxation = DEFAULT_RELAXATION
 ) -> tuple[Float[Array, "K H W"], Int[Array, ""]]:
     """Distance fields in cells from each source, and the iteration count used."""
     free = jnp.asarray(free, bool)
@@ -416,11 +383,15 @@ def distance_cells(
     ok = inside & free[r, c]
     init = jnp.full((k, h, w), _INF, jnp.float32)
     init = init.at[jnp.arange(k), r, c].set(jnp.where(ok, 0.0, _INF))
-    return relax_distance(free, init)
+    return relax_distance(free, init, how=how)
 
 
 def geodesic_distance(
-    free: Bool[ArrayLike, "H W"], sources: Int[ArrayLike, "K 2"], resolution: Float[Array, ""] | float
+    free: Bool[ArrayLike, "H W"],
+    sources: Int[ArrayLike, "K 2"],
+    resolution: Float[Array, ""] | float,
+    *,
+    how: Relaxation = DEFAULT_RELAXATION,
 ) -> Float[Array, "K H W"]:
     """Geodesic distance in metres from each source cell ``(row, col)`` to every cell.
 
@@ -433,27 +404,8 @@ def geodesic_distance(
         raise ValueError(f"geodesic_distance: free must be [H, W], got shape {np.shape(free)}")
     if len(np.shape(sources)) != 2 or np.shape(sources)[-1] != 2:
         raise ValueError(f"geodesic_distance: sources must be [K, 2], got shape {np.shape(sources)}")
-    d, _ = distance_cells(free, sources)
+    d, _ = distance_cells(free, sources, how=how)
     return d * jnp.asarray(resolution, jnp.float32)
-
-
-def components(free: Bool[ArrayLike, "H W"]) -> Int[Array, "H W"]:
-    """Connected-component label of every free cell (the smallest row-major index in
-    its component, under the same no-corner-cutting moves); -1 for blocked cells."""
-    free = jnp.asarray(free, bool)
-    h, w = free.shape
-    idx = jnp.arange(h * w, dtype=jnp.int32).reshape(1, h, w)
-    lab = relax_labels(free, idx)
-    return jnp.where(free, lab[0], -1)
-
-
-def neighbour_values(
-    field: Float[Array, "K H W"], free: Bool[Array, "H W"]
-) -> tuple[Float[Array, "8 K H W"], Bool[Array, "8 H W"]]:
-    """``field`` at each neighbour (SPEC order) of every cell, and whether that move is
-    allowed (inside, target free, no corner cutting)."""
-    vals = [_shift2d(field, dr, dc, _INF) for dr, dc in NEIGHBOURS.tolist()]
-    return jnp.stack(vals), allowed_moves(free)
 
 
 def step_field(
@@ -465,13 +417,8 @@ def step_field(
     Rule (SPEC 2): the first allowed neighbour Y with
     ``cost(X,Y) + d(Y) <= min_Y(cost(X,Y) + d(Y)) + 1e-4 * r``.
     """
-    r = jnp.asarray(resolution, jnp.float32)
     vals, allowed = neighbour_values(dist, free)  # [8,K,H,W], [8,H,W]
-    cost = jnp.asarray(STEP_CELLS)[:, None, None, None] * r
-    total = jnp.where(allowed[:, None], cost + vals, _INF)
-    best = jnp.min(total, axis=0)
-    ok = total <= best[None] + 1e-4 * r
-    first = jnp.argmax(ok, axis=0).astype(jnp.int32)
+    first, best = shortest_step(vals, allowed[:, None], resolution)
     has_step = jnp.isfinite(dist) & (dist > 0) & jnp.isfinite(best)
     return jnp.where(has_step, first, -1)
 

@@ -24,7 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
-from jaxplace import geodesic
+from jaxplace import geodesic, grid
 from jaxplace.belief import belief_sequence, first_belief_log, help_weights, log_likelihood, prior
 from jaxplace.candidates import Candidates, select_candidate
 from jaxplace.interaction import NUM_CLASSES, default_help, transition_operator, uniform_interaction
@@ -40,6 +40,7 @@ class Scene(NamedTuple):
     obj_cell: Int[Array, "K 2"]  # (row, col) where a person stands to use the object
     obj_class: Int[Array, " K"]  # class index (interaction.CLASSES)
     obj_valid: Bool[Array, " K"]  # False for padding
+    obj_help: Int[Array, " K"]  # h of each object: 1 or 0, or -1 for its class's flag in Model.help
 
 
 class Model(NamedTuple):
@@ -70,6 +71,10 @@ class Observation(NamedTuple):
     robot_cell: Int[Array, "2"]  # robot (row, col); (-1, -1) if not given
 
 
+#: ``Plan.status`` codes: why a plan is invalid (the first reason that applies).
+VALID, PERSON_NOT_SNAPPED, ROBOT_NOT_SNAPPED, NOTHING_REACHABLE = 0, 1, 2, 3
+
+
 class Plan(NamedTuple):
     """The planner's answer for one observation."""
 
@@ -78,6 +83,7 @@ class Plan(NamedTuple):
     w: Float[Array, " N"]  # w(1) .. w(n_max)
     target: Int[Array, "2"]  # (row, col) where the robot goes
     utility_max: Float[Array, ""]  # U at the target (0 if no help is expected)
+    status: Int[Array, ""]  # VALID, or why not: PERSON_NOT_SNAPPED, ROBOT_NOT_SNAPPED, NOTHING_REACHABLE
 
 
 # --------------------------------------------------------------------------- builders
@@ -96,13 +102,31 @@ def make_model(interaction=None, help=None) -> Model:
     return Model(jnp.asarray(i, jnp.float32), jnp.asarray(h))
 
 
-def make_scene(free, resolution, obj_cell, obj_class, obj_valid=None) -> Scene:
+def make_scene(free, resolution, obj_cell, obj_class, obj_valid=None, obj_help=None) -> Scene:
+    """A ``Scene`` from host or device arrays; ``obj_valid`` defaults to all objects,
+    ``obj_help`` to the class flags (-1)."""
     free = jnp.asarray(free, bool)
     obj_cell = jnp.asarray(obj_cell, jnp.int32).reshape(-1, 2)
     obj_class = jnp.asarray(obj_class, jnp.int32).reshape(-1)
     if obj_valid is None:
         obj_valid = jnp.ones(obj_class.shape, bool)
-    return Scene(free, jnp.asarray(resolution, jnp.float32), obj_cell, obj_class, jnp.asarray(obj_valid, bool))
+    if obj_help is None:
+        obj_help = jnp.full(obj_class.shape, -1, jnp.int32)
+    return Scene(
+        free,
+        jnp.asarray(resolution, jnp.float32),
+        obj_cell,
+        obj_class,
+        jnp.asarray(obj_valid, bool),
+        jnp.asarray(obj_help, jnp.int32).reshape(-1),
+    )
+
+
+def object_help(scene: Scene, model: Model) -> Bool[Array, " K"]:
+    """``h`` of each valid object: its own flag where the scene gives one, else its
+    class's in ``model.help``."""
+    by_class = model.help[jnp.clip(scene.obj_class, 0, NUM_CLASSES - 1)]
+    return jnp.where(scene.obj_help >= 0, scene.obj_help > 0, by_class) & scene.obj_valid
 
 
 def make_observation(cell, theta, speed, last_object=-1, last_class=-1, robot_cell=None) -> Observation:
@@ -146,20 +170,28 @@ def snap_index(
     out = jnp.full((h, w), -1, jnp.int32)
     r2 = (jnp.asarray(radius, jnp.float32) / resolution) ** 2 + 1e-6
     for d2, dr, dc in reversed(offs):  # nearest last, so it wins
-        ok = geodesic._shift2d(free, dr, dc, False) & (d2 <= r2)
+        ok = grid.shift(free, dr, dc, False) & (d2 <= r2)
         out = jnp.where(ok, (rows + dr) * w + (cols + dc), out)
     return out
 
 
-def prepare(scene: Scene, config: FieldConfig = FieldConfig(), *, max_steps: int, snap_cells: int) -> Fields:
-    """All per-scene fields. ``max_steps`` and ``snap_cells`` come from ``static_sizes``."""
+def prepare(
+    scene: Scene,
+    config: FieldConfig = FieldConfig(),
+    *,
+    max_steps: int,
+    snap_cells: int,
+    how: geodesic.Relaxation = geodesic.DEFAULT_RELAXATION,
+) -> Fields:
+    """All per-scene fields. ``max_steps`` and ``snap_cells`` (static) come from
+    ``static_sizes``; ``how`` (static) says how the distance transform runs."""
     sources = jnp.where(scene.obj_valid[:, None], scene.obj_cell, -1)
-    cells, _ = geodesic.distance_cells(scene.free, sources)
+    cells, _ = geodesic.distance_cells(scene.free, sources, how=how)
     dist = cells * scene.resolution
     heading = geodesic.heading_field(dist, scene.free, scene.resolution, config.lookahead, max_steps=max_steps)
     eps_d = scene.resolution if config.eps_d is None else jnp.asarray(config.eps_d, jnp.float32)
     inv = inverse_distance(dist, eps_d)
-    label = geodesic.components(scene.free)
+    label = grid.components(scene.free)
     snap = snap_index(scene.free, scene.resolution, config.snap_radius, snap_cells=snap_cells)
     return Fields(dist, heading, inv, label, snap)
 
@@ -196,7 +228,7 @@ def _plan(
     theta_opt = fields.heading[:, person[0], person[1]]
     reach = scene.obj_valid & jnp.isfinite(d_h) & person_ok
     transition = transition_operator(model.interaction, scene.obj_class, scene.obj_valid, reach)
-    obj_help = model.help[jnp.clip(scene.obj_class, 0, NUM_CLASSES - 1)] & scene.obj_valid
+    obj_help = object_help(scene, model)
 
     log_lik = log_likelihood(params, d_h, theta_opt, obs.theta, obs.speed, reach)
     pri = prior(transition, model.interaction, scene.obj_class, scene.obj_valid, reach, obs.last_object, obs.last_class)
@@ -211,13 +243,19 @@ def _plan(
     else:
         target, umax = select_candidate(a, candidates, fields.label, robot)
 
-    valid = person_ok & robot_ok & reach.any()
+    status = jnp.where(
+        ~person_ok,
+        PERSON_NOT_SNAPPED,
+        jnp.where(~robot_ok, ROBOT_NOT_SNAPPED, jnp.where(reach.any(), VALID, NOTHING_REACHABLE)),
+    ).astype(jnp.int32)
+    valid = status == VALID
     out = Plan(
         valid,
         jnp.where(valid, bel, 0.0),
         jnp.where(valid, w, 0.0),
         jnp.where(valid, target, -1),
         jnp.where(valid, umax, 0.0),
+        status,
     )
     if not with_map:
         return out, None

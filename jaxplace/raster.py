@@ -13,63 +13,43 @@ their fixed point on its own, from start to stop, in one kernel launch:
   registers, so a cell costs one load of the previous line, one of itself, one of
   its code byte and one store. Lines are ``fori_loop``s (cells unrolled by 8), with
   a barrier after each line, since the thread that stores a lane need not be the
-  one that loads it in the next line. (A first version that kept the whole previous
-  line in registers, cells fully unrolled, had not compiled after 10 minutes in
-  Triton 3.9's compiler for a 64x64 grid; this one compiles to sm_90 PTX in ~12 s,
-  both measured on a CPU.)
-* **Rounds.** A round is one cycle of ``SCHEDULE``'s sweeps ("rows+cols": down
+  one that loads it in the next line. Loops rather than fully unrolled lines keep
+  Triton's compile time to seconds.
+* **Rounds.** A round is one cycle of the schedule's sweeps ("rows+cols": down
   left-to-right, up right-to-left, then the columns rightwards bottom-to-top and
   leftwards top-to-bottom); each sweep relaxes four of the eight moves. Once the
   sweeps since the last change have relaxed all eight moves without changing a cell,
   the state is the fixed point of the Bellman equations and the program stops
   (``lax.while_loop``, per program: programs of easy maps stop early).
 * **Moves.** One byte per cell and field codes which incoming moves are allowed
-  (bit k: from neighbour ``geodesic.NEIGHBOURS[k]``; free cells, no corner cutting).
+  (bit k: from neighbour ``grid.NEIGHBOURS[k]``; free cells, no corner cutting).
 
 Integer lengths as in ``geodesic``: ``p`` per diagonal, ``q`` per orthogonal step,
 ``UNREACHED`` where no path is known. Every relaxation is an integer add and min, so
 the fixed point is the one every other schedule reaches, bit for bit.
 
-Measured on an H100 (BENCHMARKS.md): bit for bit the XLA path's fields; 16384 maps
-of 64x64 with 14 fields each at 178.7k maps/s, 2.8x the XLA line sweeps in the same
-run; slower than them below ~1-2k maps (``AUTO_MIN_FIELDS``), since one program
-relaxes its fields one cell after another.
+It is fastest for large batches (thousands of fields): one program relaxes its
+fields one cell after another, so a few fields leave a GPU idle (BENCHMARKS.md has
+the measured crossover against the XLA line sweeps).
 
-Static: the grid shape, ``block``, ``p``, ``q``, ``max_rounds``. Dynamic: the codes
-and the state. On a machine without a GPU the kernel runs in Pallas's interpreter
-(tests); ``geodesic`` runs it where ``geodesic.KERNEL`` says.
+Static: the grid shape, ``RasterConfig``, ``p``, ``q``, ``max_rounds``. Dynamic: the
+codes and the state. On a machine without a GPU the kernel runs in Pallas's
+interpreter (tests); ``geodesic`` runs it where ``geodesic.Relaxation.kernel`` says.
 """
 
 from __future__ import annotations
 
 import functools
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Int, UInt8
 
-from jaxplace import geodesic
+from jaxplace.grid import NEIGHBOURS, allowed_moves
 
-#: Neighbour offsets (row, col) in bit order: ``geodesic.NEIGHBOURS``.
-_OFFSETS = tuple(map(tuple, geodesic.NEIGHBOURS.tolist()))
-
-#: Largest grid side for which ``geodesic.KERNEL = "auto"`` picks this kernel: one
-#: program runs its fields' cells one after another, so a few big maps would leave
-#: most of a GPU idle, where the XLA line sweeps update whole lines at once (batches
-#: of grids above 128 a side have not been measured).
-AUTO_MAX_SIDE = 128
-
-#: Fewest fields in one call (maps x sources) for which ``geodesic.KERNEL = "auto"``
-#: picks this kernel. Measured on an H100 (``experiments/kernel_crossover.py``,
-#: BENCHMARKS.md), 64x64 maps with 14 fields each: the XLA line sweeps are faster up
-#: to 1024 maps (raster 0.41-0.85x at 10 % blocked, 1.06x at 30 %) and the raster
-#: kernel from 2048 maps on (1.5x at 10 % blocked, 1.8x at 30 %, 3.2x on mazes;
-#: 2.0-6.7x at 4096, 2.8x at 16384). Below it too few programs run to fill the GPU.
-AUTO_MIN_FIELDS = 2048 * 14
-
-#: Fields per program (lanes), and warps per program.
-BLOCK = 32
-NUM_WARPS = 1
+#: Neighbour offsets (row, col) in bit order: ``grid.NEIGHBOURS``.
+_OFFSETS = tuple(map(tuple, NEIGHBOURS.tolist()))
 
 
 def _bit(dr: int, dc: int) -> int:
@@ -78,9 +58,9 @@ def _bit(dr: int, dc: int) -> int:
 
 def move_codes(free: Bool[Array, "H W"]) -> UInt8[Array, "H W"]:
     """Bit k set where the move from neighbour ``_OFFSETS[k]`` into the cell is
-    allowed (``geodesic.allowed_moves``: the rule is symmetric)."""
+    allowed (``grid.allowed_moves``: the rule is symmetric)."""
     bits = jnp.asarray([1 << k for k in range(len(_OFFSETS))], jnp.int32)[:, None, None]
-    return jnp.sum(jnp.where(geodesic.allowed_moves(free), bits, 0), axis=0).astype(jnp.uint8)
+    return jnp.sum(jnp.where(allowed_moves(free), bits, 0), axis=0).astype(jnp.uint8)
 
 
 #: Sweeps of a cycle, each ``(axis, forward_lines, forward_cells)``: axis 0 visits
@@ -91,10 +71,20 @@ SCHEDULES = {
     # the first two rows sweeps, then right bottom-to-top and left top-to-bottom
     "rows+cols": ((0, True, True), (0, False, False), (1, True, False), (1, False, True)),
 }
-SCHEDULE = "rows+cols"
 
 
-def _sweep_moves(axis: int, fwd_lines: bool, fwd_cells: bool):
+class RasterConfig(NamedTuple):
+    """The kernel's settings (static, hashable): the sweep cycle (a key of
+    ``SCHEDULES``), fields per program (lanes) and warps per program. Measured on an
+    H100 (BENCHMARKS.md): 32 fields on 1 warp beat 16, 64 and 128, and rows+columns
+    sweeps beat row sweeps alone."""
+
+    schedule: str = "rows+cols"
+    block: int = 32
+    warps: int = 1
+
+
+def sweep_moves(axis: int, fwd_lines: bool, fwd_cells: bool):
     """The four moves a sweep relaxes, as neighbour offsets (row, col) of the cell:
     straight from the previous line, along the line from the previous cell, and
     diagonally from the previous line's cells behind and ahead."""
@@ -128,7 +118,7 @@ def _kernel(code_ref, state_ref, out_ref, rounds_ref, *, h, w, p, q, max_rounds,
     def sweep(axis: int, fwd_lines: bool, fwd_cells: bool):
         """One sweep; returns whether it changed a cell (scalar int32)."""
         n_lines, n_cells = (h, w) if axis == 0 else (w, h)
-        straight, along, diag_back, diag_fwd = _sweep_moves(axis, fwd_lines, fwd_cells)
+        straight, along, diag_back, diag_fwd = sweep_moves(axis, fwd_lines, fwd_cells)
         b_straight, b_back, b_fwd, b_along = _bit(*straight), _bit(*diag_back), _bit(*diag_fwd), _bit(*along)
         line_step = -1 if fwd_lines else 1  # index step to the previous line
         fwd = 1 if fwd_cells else -1  # index step to the next cell along the line
@@ -168,7 +158,7 @@ def _kernel(code_ref, state_ref, out_ref, rounds_ref, *, h, w, p, q, max_rounds,
         return jnp.max(changed)
 
     def covered(sweep_kind) -> int:  # the moves a sweep relaxes, as code bits
-        return sum(_bit(*m) for m in _sweep_moves(*sweep_kind))
+        return sum(_bit(*m) for m in sweep_moves(*sweep_kind))
 
     def body(carry):
         # quiet: the moves relaxed by the sweeps since the last change; all of them
@@ -235,7 +225,7 @@ def relax_fields(
     max_rounds: int,
     unreached: int,
     *,
-    block: int | None = None,
+    config: RasterConfig = RasterConfig(),
     interpret: bool | None = None,
 ) -> tuple[Int[Array, "H W N"], Int[Array, " N"]]:
     """Relax ``N`` integer fields (field axis last) to their fixed point; returns the
@@ -245,17 +235,17 @@ def relax_fields(
     ``code``: ``move_codes`` of each field's map; cells whose code is 0 (blocked)
     keep their value. ``interpret`` (default: no GPU) runs Pallas's interpreter."""
     h, w, n = state.shape
-    block = BLOCK if block is None else block
+    block = config.block
     if interpret is None:
         interpret = jax.default_backend() != "gpu"
     pad = -n % block
     if pad:
         code = jnp.pad(code, ((0, 0), (0, 0), (0, pad)))
         state = jnp.pad(state, ((0, 0), (0, 0), (0, pad)), constant_values=unreached)
-    args = (int(p), int(q), int(max_rounds), int(unreached), int(block), NUM_WARPS, SCHEDULE, bool(interpret))
+    args = (int(p), int(q), int(max_rounds), int(unreached), int(block), config.warps, config.schedule, bool(interpret))
     call = _call((h, w, n + pad), *args)
     out, rounds = call(code.astype(jnp.uint8), state.astype(jnp.int32))
     return out[..., :n], rounds[:n]
 
 
-__all__ = ["AUTO_MAX_SIDE", "AUTO_MIN_FIELDS", "move_codes", "relax_fields"]
+__all__ = ["SCHEDULES", "RasterConfig", "move_codes", "relax_fields"]

@@ -17,7 +17,8 @@ import scipy.special
 import scipy.stats
 from test_sim import WAYPOINTS, corridor_env, flat_env  # noqa: I001  (tests/ is on sys.path)
 
-from jaxplace import evaluate
+from jaxplace.evaluation import cli as evaluate
+from jaxplace.evaluation.report import OUTPUT_FILES
 from jaxplace.sim.metrics import METRICS
 from jaxplace.sim.policies import APPROACHES
 
@@ -50,7 +51,7 @@ def test_evaluate_writes_consistent_tables(env_dir, tmp_path):
     out = tmp_path / "out"
     rc = evaluate.main(["--envs", str(env_dir), "--trajectories", "6", "--seed", "3", "--out", str(out), *FAST])
     assert rc == 0
-    assert sorted(p.name for p in out.iterdir()) == sorted(evaluate.OUTPUT_FILES)
+    assert sorted(p.name for p in out.iterdir()) == sorted(OUTPUT_FILES)
     rows = read_csv(out / "per_trajectory.csv")
     assert len(rows) == 6 * len(APPROACHES)
     assert {r["environment"] for r in rows} == {"corridor", "flat"}
@@ -72,10 +73,10 @@ def test_evaluate_writes_consistent_tables(env_dir, tmp_path):
             assert float(table[(a, m)]["p"]) == pytest.approx(want.pvalue, rel=1e-6)
     record = json.loads((out / "table1.json").read_text())
     assert record["seed"] == 3 and record["trajectories"] == 6
-    assert record["sim_config"]["max_time"] == 60.0
+    assert record["settings"]["max_time"] == 60.0
     assert record["approaches"] == list(APPROACHES)
     assert [e["name"] for e in record["environments"]] == ["corridor", "flat"]
-    for key in ("planner_params", "field_config", "sim_params", "interaction", "qlearning", "seeds"):
+    for key in ("settings_by_kind", "dynamics", "interaction", "qlearning", "seeds"):
         assert key in record
     md = (out / "table1.md").read_text()
     assert "Paired t-tests" in md and "Oracle" in md and "Q-learning" in md
@@ -204,22 +205,23 @@ def test_out_is_a_file(env_dir, tmp_path, capsys):
 
 
 @pytest.mark.parametrize("n", [2, 3, 7, 40, 540])
-def test_paired_ttest_matches_scipy(n):
-    from jaxplace.stats import paired_ttest
+def test_paired_ttest_statistic(n):
+    from jaxplace.evaluation.stats import paired_ttest
 
     rng = np.random.default_rng(n)
     a = rng.normal(size=n)
     for shift in (0.0, 0.3, 3.0):
         b = a + rng.normal(shift, 1.0, size=n)
         got = paired_ttest(a, b)
-        want = scipy.stats.ttest_rel(a, b)
-        assert got.t == pytest.approx(want.statistic, rel=1e-10)
-        assert got.p == pytest.approx(want.pvalue, rel=1e-8, abs=1e-300)
-        assert got.df == n - 1 and got.n == n
+        d = a - b
+        t = d.mean() / (d.std(ddof=1) / np.sqrt(n))
+        assert got.t == pytest.approx(t, rel=1e-10)
+        assert got.p == pytest.approx(2 * scipy.stats.t.sf(abs(t), n - 1), rel=1e-8, abs=1e-300)
+        assert got.df == n - 1 and got.n == n and got.mean_diff == pytest.approx(d.mean())
 
 
 def test_paired_ttest_edge_cases():
-    from jaxplace.stats import betainc, paired_ttest
+    from jaxplace.evaluation.stats import paired_ttest
 
     same = paired_ttest([1.0, 2.0, 3.0], [1.0, 2.0, 3.0])
     assert np.isnan(same.t) and np.isnan(same.p)
@@ -228,5 +230,5 @@ def test_paired_ttest_edge_cases():
     nan_pairs = paired_ttest([1.0, np.nan, 3.0, 5.0], [0.0, 1.0, np.nan, 1.0])  # pairs 0 and 3 only
     want = scipy.stats.ttest_rel([1.0, 5.0], [0.0, 1.0])
     assert nan_pairs.n == 2 and nan_pairs.t == pytest.approx(want.statistic)
-    for a, b, x in ((0.5, 0.5, 0.3), (2.5, 0.5, 0.9), (30.0, 0.5, 0.99), (1.0, 1.0, 0.25)):
-        assert betainc(a, b, x) == pytest.approx(scipy.special.betainc(a, b, x), rel=1e-12)
+    one = paired_ttest([1.0, np.nan], [0.0, 1.0])
+    assert one.n == 1 and np.isnan(one.t) and np.isnan(one.p)

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from jaxplace import floorplan
 from jaxplace.errors import InputError
+from jaxplace.formats import floorplan
 from jaxplace.interaction import CLASS_INDEX
 
 

@@ -12,10 +12,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from jaxplace.environment import load_environment
 from jaxplace.envs import generator as gen
+from jaxplace.formats.environment import default_waypoints, load_environment
 from jaxplace.interaction import ACTIVITIES, ACTIVITY_OF, CLASSES
-from jaxplace.sim.people import environment_waypoints, load_waypoints
 
 DATA = Path(gen.__file__).parent / "data"
 R = 0.25
@@ -166,8 +165,8 @@ def test_waypoints(homes):
         assert len({tuple(x) for x in wp.tolist()}) == 16
         reach = flood(home.env.free, tuple(home.env.obj_cell[0]))
         assert all(reach[r, c] for r, c in wp)
-        assert np.array_equal(wp, environment_waypoints(home.env))
-        assert np.array_equal(load_waypoints(DATA / f"home_{i}.json", home.env), wp)
+        assert np.array_equal(wp, default_waypoints(home.env))
+        assert np.array_equal(load_environment(DATA / f"home_{i}.json").waypoints, wp)
 
 
 def test_cli_writes_loadable_files(tmp_path):

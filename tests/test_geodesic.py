@@ -183,18 +183,16 @@ def test_maze_with_loops_and_diagonals_is_exact():
 @pytest.mark.parametrize(
     "band,column_pass,sweep", [(0, "native", "interleaved"), (2, "transpose", "interleaved"), (3, "native", "scan")]
 )
-def test_every_schedule_reaches_the_same_fixed_point(band, column_pass, sweep, monkeypatch):
+def test_every_schedule_reaches_the_same_fixed_point(band, column_pass, sweep):
     """Band, column-pass layout and sweep form change only how fast the relaxation
     converges (the defaults run in every other test); each variant stops at the
     exact Dijkstra field."""
-    monkeypatch.setattr(geodesic, "BAND", band)
-    monkeypatch.setattr(geodesic, "COLUMN_PASS", column_pass)
-    monkeypatch.setattr(geodesic, "SWEEP", sweep)
+    how = geodesic.Relaxation(kernel="xla", band=band, column_pass=column_pass, sweep=sweep)
     rng = np.random.default_rng(40 + band)
     free = perfect_maze(rng, 15)
     free[rng.random(CANVAS) < 0.1] = True
     sources = pick_sources(rng, free, k=3)
-    d = jax.jit(lambda f, s: geodesic.geodesic_distance(f, s, 0.5))(free, sources)  # fresh trace
+    d = jax.jit(lambda f, s: geodesic.geodesic_distance(f, s, 0.5, how=how))(free, sources)
     assert_matches_dijkstra(free, sources, 0.5, d)
 
 
@@ -409,17 +407,16 @@ def test_every_batching_rule_equals_one_by_one(backend_rule, monkeypatch):
     (they join the source axis), many maps (the CPU maps over them, accelerators
     vectorise or run the raster kernel, here interpreted; each rule forced here),
     and vmap inside vmap."""
+    how = geodesic.Relaxation(kernel="raster" if backend_rule == "raster" else "xla")
     if backend_rule == "vectorised":
-        monkeypatch.setattr(geodesic, "KERNEL", "xla")
-        monkeypatch.setattr(geodesic.jax, "default_backend", lambda: "gpu")
-    if backend_rule == "raster":
-        monkeypatch.setattr(geodesic, "KERNEL", "raster")
+        monkeypatch.setattr(jax, "default_backend", lambda: "gpu")
     rng = np.random.default_rng(32)
     maps = np.stack([random_map(rng, CANVAS, b) for b in (0.1, 0.2, 0.3, 0.4)]).reshape(2, 2, *CANVAS)
     srcs = np.stack([pick_sources(rng, m, k=3) for m in maps.reshape(4, *CANVAS)]).reshape(2, 2, 3, 2)
     # fresh functions, so each rule is traced here
-    nested = np.asarray(jax.jit(jax.vmap(jax.vmap(lambda f, s: geodesic.geodesic_distance(f, s, 1.0))))(maps, srcs))
-    shared = np.asarray(jax.jit(jax.vmap(lambda s: geodesic.geodesic_distance(maps[0, 0], s, 1.0)))(srcs[0]))
+    nested = jax.jit(jax.vmap(jax.vmap(lambda f, s: geodesic.geodesic_distance(f, s, 1.0, how=how))))(maps, srcs)
+    shared = jax.jit(jax.vmap(lambda s: geodesic.geodesic_distance(maps[0, 0], s, 1.0, how=how)))(srcs[0])
+    nested, shared = np.asarray(nested), np.asarray(shared)
     for i in range(2):
         for j in range(2):
             assert_matches_dijkstra(maps[i, j], srcs[i, j], 1.0, nested[i, j])

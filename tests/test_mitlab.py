@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from jaxplace import mitlab
+from jaxplace.datasets import mitlab
 from jaxplace.errors import InputError
 
 GOOD = """Bathing,4/1/2003,20:41:35,21:32:50
@@ -68,23 +68,26 @@ def test_weeks_and_interaction_models():
     assert len(w1) + len(w2) == len(inst) and w1 and w2
     assert max(i.date for i in w1) < min(i.date for i in w2)
     assert {i.line for i in w1}.isdisjoint({i.line for i in w2})
-    for name in mitlab.MODELS:
-        m = mitlab.interaction_model(name)
-        assert m.shape == (17, 17) and (m > 0).all()
-        np.testing.assert_allclose(m.sum(axis=1), 1.0, atol=1e-12)
-    assert not np.allclose(mitlab.interaction_model("mitlab1"), mitlab.interaction_model("generated"))
-    with pytest.raises(InputError, match="available"):
-        mitlab.interaction_model("nope")
+    from jaxplace.interaction import learn_interaction
+    from jaxplace.sim.routines import training_sequences
+
+    m = mitlab.interaction_model()
+    assert m.shape == (17, 17) and (m > 0).all()
+    np.testing.assert_allclose(m.sum(axis=1), 1.0, atol=1e-12)
+    assert not np.allclose(m, learn_interaction(training_sequences(0)))
     seqs = mitlab.class_sequences(w1)
+    np.testing.assert_array_equal(m, learn_interaction(seqs))
     assert all(a != b for s in seqs for a, b in zip(s[:-1], s[1:]))  # repeats merged
 
 
 def test_real_trajectories():
     from jaxplace.envs import load_builtin
-    from jaxplace.sim.config import SimConfig
+    from jaxplace.sim.sampling import replay
+    from jaxplace.sim.settings import Sampling
 
-    env, cfg = load_builtin("mitlab1"), SimConfig()
-    t = mitlab.real_trajectories(env, cfg, seed=3)
+    env, cfg = load_builtin("mitlab1"), Sampling()
+    recorded = mitlab.recorded_trajectories(env, cfg.dwell_min, cfg.dwell_max)
+    t = replay(recorded, [env], seed=3, sampling=cfg)
     _, w2 = mitlab.split_weeks(mitlab.instances())
     assert 0 < len(t.env) <= len(w2)
     n = t.num_objects
@@ -94,6 +97,5 @@ def test_real_trajectories():
     assert ((t.dwell[valid] >= cfg.dwell_min) & (t.dwell[valid] <= cfg.dwell_max)).all()
     assert (t.speed[:, 0] == 0).all() and (t.waypoint == -1).all()
     assert env.free[t.robot_start[:, 0], t.robot_start[:, 1]].all()
-    t2 = mitlab.real_trajectories(env, cfg, seed=3)
+    t2 = replay(recorded, [env], seed=3, sampling=cfg)
     np.testing.assert_array_equal(t.robot_start, t2.robot_start)
-    np.testing.assert_array_equal(t.objects, t2.objects)  # order from the data, not the seed

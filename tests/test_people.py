@@ -1,4 +1,5 @@
-"""People: the ground-truth routine, training sequences and test trajectories (issue 3)."""
+"""The ground-truth routine, training sequences, test trajectories and training paths
+(``sim.routines``, ``sim.sampling``)."""
 
 from __future__ import annotations
 
@@ -8,11 +9,12 @@ import numpy as np
 import pytest
 from scipy import integrate, stats
 
-from jaxplace.environment import Environment, parse_rows
-from jaxplace.errors import Where
+from jaxplace.errors import InputError, Where
+from jaxplace.formats.environment import Environment, default_waypoints, parse_environment, parse_rows
 from jaxplace.interaction import CLASS_INDEX, CLASSES, learn_interaction
-from jaxplace.sim import people
-from jaxplace.sim.config import SimConfig
+from jaxplace.sim import routines, sampling
+from jaxplace.sim.settings import Sampling
+from jaxplace.sim.world import build_world, env_world, host_tables
 
 ROWS = [
     "##############",
@@ -53,48 +55,48 @@ def envs():
 
 @pytest.fixture(scope="module")
 def traj(envs):
-    return people.make_trajectories(envs, n=200, seed=5)
+    return sampling.make_trajectories(envs, n=200, seed=5)
 
 
 # --------------------------------------------------------------------------- routine
 
 
 def test_routine_is_a_valid_markov_chain():
-    model = people.default_routine()
-    people.check_routine(model)
-    m = people.class_transition(model)
+    model = routines.default_routine()
+    routines.check_routine(model)
+    m = routines.class_transition(model)
     assert m.shape == (17, 17)
     assert np.allclose(m.sum(axis=1), 1.0)
     assert np.all(np.diag(m) == 0) and np.all(m >= 0)
     # inside an activity: stay probability times the within choice
     a, b = CLASS_INDEX["cup"], CLASS_INDEX["coffee machine"]
-    assert math.isclose(m[a, b], people.ACTIVITY_TRANSITION[1, 1] * people.WITHIN["cup"]["coffee machine"])
+    assert math.isclose(m[a, b], routines.ACTIVITY_TRANSITION[1, 1] * routines.WITHIN["cup"]["coffee machine"])
     # across: switch probability times the entry of the new activity
     a, b = CLASS_INDEX["toilet"], CLASS_INDEX["bed"]
-    assert math.isclose(m[a, b], people.ACTIVITY_TRANSITION[3, 0] * people.ENTRY["bed"])
-    pi = people.stationary(model)
+    assert math.isclose(m[a, b], routines.ACTIVITY_TRANSITION[3, 0] * routines.ENTRY["bed"])
+    pi = routines.stationary(model)
     assert np.allclose(pi @ m, pi) and math.isclose(pi.sum(), 1.0)
 
 
 def test_check_routine_rejects_bad_models():
-    model = people.default_routine()
+    model = routines.default_routine()
     bad = model._replace(entry=model.entry * 2)
     with pytest.raises(ValueError, match="entry"):
-        people.check_routine(bad)
+        routines.check_routine(bad)
     w = model.within.copy()
     w[0, CLASS_INDEX["cup"]] = 0.1
     with pytest.raises(ValueError, match="within"):
-        people.check_routine(model._replace(within=w))
+        routines.check_routine(model._replace(within=w))
 
 
 def test_training_sequences():
-    seqs = people.training_sequences(0)
+    seqs = routines.training_sequences(0)
     assert len(seqs) == 128
     assert all(8 <= len(s) <= 16 for s in seqs)
     assert all(c in CLASSES for s in seqs for c in s)
     assert all(a != b for s in seqs for a, b in zip(s, s[1:]))
-    assert seqs == people.training_sequences(0)
-    assert seqs != people.training_sequences(1)
+    assert seqs == routines.training_sequences(0)
+    assert seqs != routines.training_sequences(1)
 
 
 def row_tolerance(m: np.ndarray, n_rows: np.ndarray, alpha: float) -> np.ndarray:
@@ -105,11 +107,11 @@ def row_tolerance(m: np.ndarray, n_rows: np.ndarray, alpha: float) -> np.ndarray
 
 
 def test_learned_interaction_approaches_the_routine():
-    model = people.default_routine()
-    m = people.class_transition(model)
+    model = routines.default_routine()
+    m = routines.class_transition(model)
     errors = []
     for n in (128, 4096):
-        seqs = people.training_sequences(seed=2, n=n)
+        seqs = routines.training_sequences(seed=2, n=n)
         learned = learn_interaction(seqs, alpha=1.0)
         n_rows = np.zeros(17)
         for s in seqs:
@@ -132,11 +134,11 @@ def clipped_mean(pdf, lo, hi):
 
 
 def test_speed_and_dwell_distributions():
-    cfg = SimConfig()
+    cfg = Sampling()
     rng = np.random.default_rng(0)
     n = 20000
-    v = people.sample_speed(rng, cfg, n)
-    d = people.sample_dwell(rng, cfg, n)
+    v = sampling.sample_speed(rng, cfg, n)
+    d = sampling.sample_dwell(rng, cfg, n)
     assert v.min() >= cfg.speed_min and v.max() <= cfg.speed_max
     assert d.min() >= cfg.dwell_min and d.max() <= cfg.dwell_max
     ev = clipped_mean(stats.norm(cfg.speed_mean, cfg.speed_std), cfg.speed_min, cfg.speed_max)
@@ -149,7 +151,7 @@ def test_speed_and_dwell_distributions():
 
 
 def test_trajectory_arrays(envs, traj):
-    cfg = SimConfig()
+    cfg = Sampling()
     n, big_l = traj.objects.shape
     assert (n, big_l) == (200, cfg.max_objects)
     assert traj.objects.dtype == np.int32 and traj.waypoint.dtype == np.int32
@@ -176,7 +178,7 @@ def test_trajectory_arrays(envs, traj):
 
 
 def test_trajectory_lengths_and_detours(traj):
-    cfg = SimConfig()
+    cfg = Sampling()
     k = traj.num_objects
     # nothing was cut on these small maps: lengths are uniform on min..max objects
     assert k.min() == cfg.min_objects and k.max() == cfg.max_objects
@@ -192,10 +194,10 @@ def test_trajectory_classes_follow_the_routine(envs):
     objects = [(c, (1 + 4 * (i // 9), 1 + i % 9)) for i, c in enumerate(CLASSES)]
     rows = ["##############", *["#............#"] * 5, "##############"]
     full = small_env("full", objects, rows)
-    tr = people.make_trajectories([full], n=600, seed=1)
-    m = people.class_transition(people.default_routine())
+    tr = sampling.make_trajectories([full], n=600, seed=1)
+    m = routines.class_transition(routines.default_routine())
     counts = np.zeros((17, 17))
-    for seq in people.trajectory_classes(tr, [full]):
+    for seq in sampling.trajectory_classes(tr, [full]):
         for a, b in zip(seq, seq[1:]):
             counts[CLASS_INDEX[a], CLASS_INDEX[b]] += 1
     n_rows = counts.sum(axis=1)
@@ -209,8 +211,9 @@ def test_duration_fits_the_horizon():
     rows = ["#" * 62, "#" + "." * 60 + "#", "#" * 62]
     objects = [("bed", (1, 1)), ("cup", (1, 60)), ("sofa", (1, 30)), ("toilet", (1, 45))]
     env = small_env("corridor", objects, rows)
-    cfg = SimConfig(max_time=100.0, detour_prob=0.0, dwell_min=20.0, dwell_max=30.0)
-    tr = people.make_trajectories([env], n=50, seed=0, config=cfg)
+    cfg = Sampling(detour_prob=0.0, dwell_min=20.0, dwell_max=30.0)
+    horizon = 100.0
+    tr = sampling.make_trajectories([env], n=50, seed=0, sampling=cfg, horizon_s=horizon)
     cut = 0
     for i in range(50):
         k = tr.num_objects[i]
@@ -218,31 +221,31 @@ def test_duration_fits_the_horizon():
         legs = np.abs(np.diff(cells[:, 1])) * 0.25  # straight corridor: metres
         total = tr.dwell[i, :k].sum() + (legs / tr.speed[i, 1:k]).sum()
         assert k >= 2
-        assert k == 2 or total <= cfg.max_time - cfg.time_margin + 1e-3
+        assert k == 2 or total <= horizon - cfg.time_margin + 1e-3
         cut += k < cfg.min_objects
     assert cut > 0  # the horizon did bind
 
 
 def test_same_seed_same_trajectories_other_seed_differs(envs, traj):
-    again = people.make_trajectories(envs, n=200, seed=5)
+    again = sampling.make_trajectories(envs, n=200, seed=5)
     for a, b in zip(traj[:-1], again[:-1]):
         assert np.array_equal(a, b)
-    other = people.make_trajectories(envs, n=200, seed=6)
+    other = sampling.make_trajectories(envs, n=200, seed=6)
     assert not np.array_equal(traj.objects, other.objects)
     # the first m of n trajectories are the m trajectories of the same seed
-    head = people.make_trajectories(envs, n=20, seed=5)
+    head = sampling.make_trajectories(envs, n=20, seed=5)
     assert np.array_equal(head.objects, traj.objects[:20]) and np.array_equal(head.dwell, traj.dwell[:20])
 
 
 def test_training_and_test_streams_are_independent(envs, traj):
-    a = people.rng_for(5, "training").random(8)
-    b = people.rng_for(5, "test").random(8)
+    a = routines.rng_for(5, "training").random(8)
+    b = routines.rng_for(5, "test").random(8)
     assert not np.allclose(a, b)
     # no hidden global state: drawing training data does not change the test data
-    people.training_sequences(5)
+    routines.training_sequences(5)
     np.random.seed(0)
     np.random.random(10)
-    again = people.make_trajectories(envs, n=200, seed=5)
+    again = sampling.make_trajectories(envs, n=200, seed=5)
     assert np.array_equal(again.objects, traj.objects) and np.array_equal(again.dwell, traj.dwell)
 
 
@@ -254,40 +257,45 @@ def test_robot_start_spread(traj):
 def test_bad_environments():
     lone = small_env("lone", [("bed", (1, 1))])
     with pytest.raises(ValueError, match="at least 2 objects"):
-        people.make_trajectories([lone], n=3)
+        sampling.make_trajectories([lone], n=3)
     rows = ["#######", "#..#..#", "#######"]
     split = small_env("split", [("bed", (1, 1)), ("cup", (1, 5))], rows)
     with pytest.raises(ValueError, match="cannot be reached"):
-        people.make_trajectories([split], n=3)
+        sampling.make_trajectories([split], n=3)
     with pytest.raises(ValueError, match="min_objects"):
-        people.make_trajectories([small_env()], n=3, config=SimConfig(min_objects=1))
+        sampling.make_trajectories([small_env()], n=3, sampling=Sampling(min_objects=1))
 
 
 def test_waypoints_deterministic_free_spread():
     env = small_env()
-    wp = people.environment_waypoints(env, 6)
-    assert wp.shape == (6, 2) and np.array_equal(wp, people.environment_waypoints(env, 6))
+    wp = default_waypoints(env, 6)
+    assert wp.shape == (6, 2) and np.array_equal(wp, default_waypoints(env, 6))
     assert all(env.free[r, c] for r, c in wp)
     assert len({tuple(x) for x in wp.tolist()}) == 6
     # more waypoints than candidate cells: they repeat, still free
-    many = people.environment_waypoints(env, 200)
+    many = default_waypoints(env, 200)
     assert many.shape == (200, 2) and all(env.free[r, c] for r, c in many)
 
 
-def test_load_waypoints():
+def test_waypoints_in_environment_files():
     env = small_env()
-    assert np.array_equal(people.load_waypoints({}, env, 4), people.environment_waypoints(env, 4))
-    assert np.array_equal(people.load_waypoints({"waypoints": [[3, 3], [1, 2]]}, env), [[3, 3], [1, 2]])
-    with pytest.raises(ValueError, match="free cell"):
-        people.load_waypoints({"waypoints": [[0, 0]]}, env)
-    with pytest.raises(ValueError, match="list of"):
-        people.load_waypoints({"waypoints": [1, 2]}, env)
+    obj = env.to_json()
+    parsed = parse_environment(obj, Where())
+    assert parsed.waypoints is None
+    assert np.array_equal(
+        parse_environment({**obj, "waypoints": [[3, 3], [1, 2]]}, Where()).waypoints, [[3, 3], [1, 2]]
+    )
+    with pytest.raises(InputError, match=r"waypoints\[0\].*blocked"):
+        parse_environment({**obj, "waypoints": [[0, 0]]}, Where())
+    with pytest.raises(InputError, match=r"waypoints\[0\].*\[row, col\]"):
+        parse_environment({**obj, "waypoints": [1, 2]}, Where())
 
 
 def test_training_paths_walk_between_objects():
     env = small_env()
-    seqs = people.training_sequences(0, n=20)
-    paths = people.training_paths(env, seqs, seed=0)
+    seqs = routines.training_sequences(0, n=20)
+    world, _ = build_world([env])
+    paths = sampling.training_paths(env, env_world(world, 0), host_tables(world, 0), seqs, seed=0)
     assert paths
     for p in paths:
         assert len(p.objects) >= 2

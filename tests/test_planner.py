@@ -20,7 +20,7 @@ import pytest
 import reference as ref
 
 import jaxplace as jp
-from jaxplace.environment import Environment, stack_scenes, to_scene
+from jaxplace.formats.environment import Environment, stack_scenes, to_scene
 from jaxplace.params import FieldConfig, Params
 
 H, W, KP = 12, 12, 6  # the canvas: grid and object slots

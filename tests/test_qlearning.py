@@ -11,12 +11,13 @@ import pytest
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from jaxplace.environment import Environment, parse_rows
 from jaxplace.errors import Where
+from jaxplace.formats.environment import Environment, parse_rows
 from jaxplace.geodesic import geodesic_distance, shortest_path
 from jaxplace.interaction import CLASS_INDEX
-from jaxplace.sim import people
 from jaxplace.sim import qlearning as ql
+from jaxplace.sim import routines, sampling
+from jaxplace.sim.world import build_world, env_world, host_tables
 
 R = 0.25
 ROWS = [
@@ -188,11 +189,12 @@ def test_learn_on_a_map():
         obj_class=np.array([CLASS_INDEX[k] for k, _ in objects], np.int32),
         name="q",
     )
-    seqs = people.training_sequences(0)
-    model = ql.learn(env, seqs, seed=0)
+    seqs = routines.training_sequences(0)
+    world, _ = build_world([env])
+    model = ql.learn(env, env_world(world, 0), host_tables(world, 0), seqs, seed=0)
     assert model.values.shape == (4, *FREE.shape) and model.cost.shape == FREE.shape
     assert math.isclose(float(np.exp(model.log_prior).sum()), 1.0, rel_tol=1e-5)
-    walked = people.training_paths(env, seqs, seed=0)
+    walked = sampling.training_paths(env, env_world(world, 0), host_tables(world, 0), seqs, seed=0)
     visits = ql.visit_counts(FREE.shape, [p.cells for p in walked])
     # cells people walked cost less than cells nobody walked
     assert model.cost[FREE & (visits > 0)].mean() < model.cost[FREE & (visits == 0)].mean()
@@ -200,7 +202,8 @@ def test_learn_on_a_map():
     for k, (r, c) in enumerate(env.obj_cell):
         assert model.values[k, r, c] == 0.0
         assert np.all(model.values[k][FREE & ~((np.arange(8)[:, None] == r) & (np.arange(16)[None, :] == c))] < 0)
-    padded = ql.learn_all([env, env], seqs)
+    world2, _ = build_world([env, env])
+    padded = ql.learn_all([env, env], world2, seqs)
     stacked, prior = ql.stack_values(padded, (9, 17), 6)
     assert stacked.shape == (2, 6, 9, 17) and np.all(np.isneginf(stacked[:, 4:]))
     assert np.allclose(stacked[0, :4, :8, :16], model.values) and np.all(np.isneginf(prior[:, 4:]))

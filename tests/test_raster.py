@@ -15,26 +15,26 @@ import numpy as np
 import pytest
 import reference as ref
 
-from jaxplace import geodesic, raster
+from jaxplace import geodesic, grid, raster
 from jaxplace.envs import maze
 
 
 def decode(state: np.ndarray, q: int) -> np.ndarray:
     """Integer lengths to cells (``inf`` where unreached), in float64."""
     state = np.asarray(state).astype(np.int64)
-    return np.where(state >= geodesic._UNREACHED, np.inf, state // q + (state % q) / q)
+    return np.where(state >= geodesic.UNREACHED, np.inf, state // q + (state % q) / q)
 
 
 def fields(free: np.ndarray, sources: np.ndarray, **kw):
     """Distance fields in cells through ``relax_fields`` (field axis last), decoded."""
     h, w = free.shape
     p, q = geodesic.step_units((h, w))
-    init = np.full((h, w, len(sources)), geodesic._UNREACHED, np.int32)
+    init = np.full((h, w, len(sources)), geodesic.UNREACHED, np.int32)
     for k, (r, c) in enumerate(sources):
-        init[r, c, k] = 0 if free[r, c] else geodesic._UNREACHED
+        init[r, c, k] = 0 if free[r, c] else geodesic.UNREACHED
     code = jnp.broadcast_to(raster.move_codes(jnp.asarray(free))[..., None], init.shape)
     state, rounds = raster.relax_fields(
-        code, jnp.asarray(init), p, q, kw.pop("max_rounds", h * w), geodesic._UNREACHED, **kw
+        code, jnp.asarray(init), p, q, kw.pop("max_rounds", h * w), geodesic.UNREACHED, **kw
     )
     return decode(np.asarray(state).transpose(2, 0, 1), q), np.asarray(rounds)
 
@@ -51,21 +51,22 @@ def test_move_codes_equal_reference_moves():
     free = rng.random((9, 12)) > 0.35
     code = np.asarray(raster.move_codes(jnp.asarray(free)))
     for (i, j), c in np.ndenumerate(code):
-        for k, (dr, dc) in enumerate(geodesic.NEIGHBOURS.tolist()):
+        for k, (dr, dc) in enumerate(grid.NEIGHBOURS.tolist()):
             # bit k: the move from neighbour (i+dr, j+dc) into (i, j)
             assert bool(c >> k & 1) == ref.move_allowed(free, (i + dr, j + dc), (-dr, -dc)), (i, j, k)
 
 
 @pytest.mark.parametrize("schedule", sorted(raster.SCHEDULES))
 @pytest.mark.parametrize("seed,shape,blocked", [(1, (9, 13), 0.3), (2, (14, 7), 0.4), (3, (12, 12), 0.1)])
-def test_random_maps_equal_dijkstra(schedule, seed, shape, blocked, monkeypatch):
-    monkeypatch.setattr(raster, "SCHEDULE", schedule)
+def test_random_maps_equal_dijkstra(schedule, seed, shape, blocked):
     rng = np.random.default_rng(seed)
     free = rng.random(shape) >= blocked
     cells = np.argwhere(free)
     sources = cells[rng.choice(len(cells), 5, replace=False)]
     sources[0] = np.argwhere(~free)[0]  # a blocked source: an all-inf field
-    d, rounds = fields(free, sources, block=8)  # 5 fields in one program of 8 lanes
+    d, rounds = fields(
+        free, sources, config=raster.RasterConfig(schedule, block=8)
+    )  # 5 fields in one program of 8 lanes
     assert_dijkstra(free, sources, d)
     assert np.all(np.isinf(d[0]))
     assert np.all(rounds >= 1)
@@ -104,9 +105,11 @@ def test_programs_stop_independently():
     code = jnp.concatenate(
         [jnp.broadcast_to(raster.move_codes(jnp.asarray(f))[..., None], (h, w, 8)) for f in (open_map, hard)], -1
     )
-    init = np.full((h, w, 16), geodesic._UNREACHED, np.int32)
+    init = np.full((h, w, 16), geodesic.UNREACHED, np.int32)
     init[1, 1, :] = 0
-    state, rounds = raster.relax_fields(code, jnp.asarray(init), p, q, 1000, geodesic._UNREACHED, block=8)
+    state, rounds = raster.relax_fields(
+        code, jnp.asarray(init), p, q, 1000, geodesic.UNREACHED, config=raster.RasterConfig(block=8)
+    )
     rounds = np.asarray(rounds)
     assert rounds[0] < rounds[8]
     assert np.all(rounds[:8] == rounds[0]) and np.all(rounds[8:] == rounds[8])
@@ -115,33 +118,32 @@ def test_programs_stop_independently():
         assert_dijkstra(free, np.array([[1, 1]]), decode(state[..., k], q)[None])
 
 
-def test_geodesic_with_raster_kernel_equals_xla_path(monkeypatch):
+def test_geodesic_with_raster_kernel_equals_xla_path():
     """Through the public API with the kernel forced: bit for bit the XLA fields,
-    for one map, a batch of maps (the many-maps rule) and component labels."""
+    for one map and for a batch of maps (the many-maps rule)."""
     rng = np.random.default_rng(7)
     maps = np.stack([rng.random((11, 16)) >= b for b in (0.1, 0.3, 0.5)])
     srcs = np.stack([np.argwhere(m)[:4] for m in maps]).astype(np.int32)
     out = {}
     for kernel in ("xla", "raster"):
-        monkeypatch.setattr(geodesic, "KERNEL", kernel)
-        many = jax.jit(jax.vmap(lambda f, s: geodesic.geodesic_distance(f, s, 0.25)))(maps, srcs)
-        one = jax.jit(lambda f, s: geodesic.geodesic_distance(f, s, 0.25))(maps[1], srcs[1])
-        labels = jax.jit(lambda f: geodesic.components(f))(maps[2])
-        out[kernel] = [np.asarray(x) for x in (many, one, labels)]
+        how = geodesic.Relaxation(kernel=kernel)
+        many = jax.jit(jax.vmap(lambda f, s, how=how: geodesic.geodesic_distance(f, s, 0.25, how=how)))(maps, srcs)
+        one = jax.jit(lambda f, s, how=how: geodesic.geodesic_distance(f, s, 0.25, how=how))(maps[1], srcs[1])
+        out[kernel] = [np.asarray(x) for x in (many, one)]
     for a, b in zip(out["xla"], out["raster"]):
         np.testing.assert_array_equal(a, b)
 
 
 @pytest.mark.parametrize("block,warps", [(32, 1), (64, 2)])
-def test_kernel_lowers_to_triton_for_gpus(block, warps, monkeypatch):
+def test_kernel_lowers_to_triton_for_gpus(block, warps):
     """The compiled (not interpreted) kernel, barriers included, lowers through
     Pallas's Triton path for CUDA on this GPU-less machine: every primitive it uses
     has a Triton lowering (the interpreter accepts more than Triton does)."""
-    monkeypatch.setattr(raster, "NUM_WARPS", warps)
     shape = (16, 24, 2 * block)
+    config = raster.RasterConfig(block=block, warps=warps)
 
     def f(code, state):
-        return raster.relax_fields(code, state, 7, 5, 100, geodesic._UNREACHED, block=block, interpret=False)
+        return raster.relax_fields(code, state, 7, 5, 100, geodesic.UNREACHED, config=config, interpret=False)
 
     args = (jax.ShapeDtypeStruct(shape, jnp.uint8), jax.ShapeDtypeStruct(shape, jnp.int32))
     text = jax.jit(f).trace(*args).lower(lowering_platforms=("cuda",)).as_text()
@@ -149,17 +151,17 @@ def test_kernel_lowers_to_triton_for_gpus(block, warps, monkeypatch):
 
 
 def test_auto_picks_raster_only_for_large_calls_on_gpus(monkeypatch):
-    """``KERNEL = "auto"``: the raster kernel only on a GPU, for grids up to
-    ``AUTO_MAX_SIDE`` a side and calls of at least ``AUTO_MIN_FIELDS`` fields; the
+    """``kernel = "auto"``: the raster kernel only on a GPU, for grids up to
+    ``auto_max_side`` a side and calls of at least ``auto_min_fields`` fields; the
     XLA line sweeps for everything else (one map on a GPU, any call on a CPU)."""
-    monkeypatch.setattr(geodesic, "KERNEL", "auto")
-    big = raster.AUTO_MIN_FIELDS
-    assert not geodesic._use_raster((64, 64), big)  # this machine has no GPU
+    how = geodesic.Relaxation()
+    assert how.kernel == "auto"
+    big = how.auto_min_fields
+    assert not geodesic.uses_raster((64, 64), big, how)  # this machine has no GPU
     monkeypatch.setattr(jax, "default_backend", lambda: "gpu")
-    assert geodesic._use_raster((64, 64), big)
-    assert not geodesic._use_raster((64, 64), big - 1)
-    assert not geodesic._use_raster((64, 64), 14)
-    assert not geodesic._use_raster((raster.AUTO_MAX_SIDE + 1, 8), big)
+    assert geodesic.uses_raster((64, 64), big, how)
+    assert not geodesic.uses_raster((64, 64), big - 1, how)
+    assert not geodesic.uses_raster((64, 64), 14, how)
+    assert not geodesic.uses_raster((how.auto_max_side + 1, 8), big, how)
     for kernel, expected in (("xla", False), ("raster", True)):
-        monkeypatch.setattr(geodesic, "KERNEL", kernel)
-        assert geodesic._use_raster((64, 64), 14) is expected
+        assert geodesic.uses_raster((64, 64), 14, how._replace(kernel=kernel)) is expected

@@ -8,23 +8,23 @@ linear motion in a corridor), not from the simulator's own output.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import NamedTuple
 
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxplace.environment import Environment
+from jaxplace.formats.environment import Environment
 from jaxplace.interaction import CLASS_INDEX
-from jaxplace.params import Params
-from jaxplace.sim.config import SimConfig
+from jaxplace.sim.driver import simulate, simulate_trace
 from jaxplace.sim.policies import APPROACHES
-from jaxplace.sim.simulate import SimParams, simulate, simulate_trace
+from jaxplace.sim.settings import SimParams, protocol
 from jaxplace.sim.world import build_world
 
 R = 0.25
-CFG = SimConfig(max_time=60.0)  # 600 steps, 120 planner updates (shared by every test here)
-STEP = CFG.dt
+PROTO = protocol({"max_time": 60.0})  # 600 steps, 120 planner updates (shared by every test here)
+STEP = PROTO.static.dt
 
 
 def corridor_env() -> Environment:
@@ -72,7 +72,7 @@ class Traj(NamedTuple):
 def make_traj(rows, seed=0) -> Traj:
     """rows: (env, objects, dwell, speed, waypoint, robot_start); padded to
     L = max_objects (as ``people.make_trajectories`` does)."""
-    L = CFG.max_objects
+    L = PROTO.sampling.max_objects
     n = len(rows)
     out = Traj(
         np.zeros(n, np.int32),
@@ -96,7 +96,8 @@ def make_traj(rows, seed=0) -> Traj:
 
 @pytest.fixture(scope="module")
 def world():
-    w, info = build_world([corridor_env(), flat_env()], WAYPOINTS)
+    envs = [replace(e, waypoints=wp) for e, wp in zip([corridor_env(), flat_env()], WAYPOINTS)]
+    w, info = build_world(envs)
     return w
 
 
@@ -134,7 +135,7 @@ def test_person_reaches_each_object_when_speed_and_dwell_predict(world):
     dwell = [2.0, 3.3, 1.7, 2.55]
     speed = [0.0, 0.8, 1.3, 1.1]
     tr = make_traj([(0, objs, dwell, speed, None, (1, 21))])
-    res, trace = simulate_trace(Params(), CFG, world, tr, 0, APPROACHES)
+    res, trace = simulate_trace(PROTO, world, tr, 0, APPROACHES)
     cols = [CORRIDOR_COLS[o] for o in objs]
     pieces, arrivals, t_end = corridor_motion(cols, dwell, speed)
     for k in range(len(trace.time)):
@@ -158,7 +159,7 @@ def test_detour_goes_through_the_waypoint(world):
     # leg 1 from the bed (col 1) to the chair (col 7) through waypoint 0 (col 10)
     # (passes the waypoint at 1.05 + 2.25 = 3.3 s, the end of a step)
     tr = make_traj([(0, [0, 2], [1.05, 1.0], [0.0, 1.0], [-1, 0], (1, 21))])
-    res, trace = simulate_trace(Params(), CFG, world, tr, 0, APPROACHES)
+    res, trace = simulate_trace(PROTO, world, tr, 0, APPROACHES)
     walked_cols = trace.person_pos[trace.active, 1]
     assert walked_cols.max() == pytest.approx(10.0, abs=1e-4)
     walk = (9 + 3) * R / 1.0
@@ -174,7 +175,7 @@ def test_two_object_case_metrics_equal_hand_computation(world):
     (ends 6.05 s). Steps end at t_k = 0.1 (k + 1), k = 0..60 are active."""
     sp = SimParams(robot_speed=0.5)
     tr = make_traj([(0, [0, 1], [1.05, 2.0], [0.0, 1.0], None, (1, 21))])
-    res, _ = simulate_trace(Params(), CFG, world, tr, 0, APPROACHES, sim_params=sp)
+    res, _ = simulate_trace(PROTO._replace(sim=sp), world, tr, 0, APPROACHES)
     m = res.metrics
     t = 0.1 * (np.arange(61) + 1)
     person = np.where(t <= 1.05, 0.25, np.where(t <= 4.05, 0.25 + (t - 1.05), 3.25))
@@ -208,7 +209,7 @@ def test_oracle_is_there_for_every_call_it_could_reach_in_time(world):
     speed = [0.0, 1.0, 0.75, 1.0, 1.2]
     tr = make_traj([(0, objs, dwell, speed, None, (1, 1))])
     sp = SimParams(robot_speed=0.6, assist_radius=0.5)
-    res, trace = simulate_trace(Params(), CFG, world, tr, 0, APPROACHES, sim_params=sp)
+    res, trace = simulate_trace(PROTO._replace(sim=sp), world, tr, 0, APPROACHES)
     o = APPROACHES.index("oracle")
     cols = [CORRIDOR_COLS[i] for i in objs]
     _, arrivals, _ = corridor_motion(cols, dwell, speed)
@@ -238,7 +239,7 @@ def test_oracle_is_there_for_every_call_it_could_reach_in_time(world):
 def test_static_moves_only_to_answer_calls(world):
     tr = make_traj([(1, [0, 2, 1, 3, 0], [3.0, 4.0, 2.0, 5.0, 1.0], [0.0, 0.9, 1.1, 0.8, 1.0], None, (3, 8))])
     s = APPROACHES.index("static")
-    res, trace = simulate_trace(Params(), CFG, world, tr, 0, APPROACHES)
+    res, trace = simulate_trace(PROTO, world, tr, 0, APPROACHES)
     pos = np.concatenate([np.array([[3.0, 8.0]]), trace.robot_pos[:, s]])
     moved = np.linalg.norm(np.diff(pos, axis=0), axis=1) > 1e-6
     assert moved.any()
@@ -253,9 +254,9 @@ def test_follower_stays_within_following_distance_plus_one_update(world):
     tr = make_traj([(0, objs, dwell, speed, None, (1, 2))])
     sp = SimParams(robot_speed=1.5, follow_distance=1.0)
     f = APPROACHES.index("follower")
-    res, trace = simulate_trace(Params(), CFG, world, tr, 0, APPROACHES, sim_params=sp)
+    res, trace = simulate_trace(PROTO._replace(sim=sp), world, tr, 0, APPROACHES)
     gap = np.abs(trace.robot_pos[:, f, 1] - trace.person_pos[:, 1]) * R
-    bound = sp.follow_distance + max(speed) / CFG.f_update + R  # + one cell: positions observed as cells
+    bound = sp.follow_distance + max(speed) / PROTO.planner.f_update + R  # + one cell: positions observed as cells
     assert gap[trace.active].max() <= bound
     assert gap[trace.active].max() > sp.follow_distance  # it does fall behind between updates
     # it only ever moves forwards and ends 1 m (4 cells) behind the last object (col 22)
@@ -270,7 +271,7 @@ def test_every_approach_runs_and_metrics_are_sane(world):
             objs = rng.permutation(k)[:4].tolist()
             rows.append((e, objs, rng.uniform(1, 4, 4), rng.uniform(0.6, 1.2, 4), None, (1, 3)))
     tr = make_traj(rows)
-    res = simulate(Params(), CFG, world, tr, APPROACHES, chunk=4)
+    res = simulate(PROTO, world, tr, APPROACHES, chunk=4)
     m = res.metrics
     assert np.isfinite(m.distance_to_person_m).all() and (m.distance_travelled_m >= 0).all()
     calls = m.calls > 0
@@ -303,12 +304,12 @@ def _random_trajectories(seed=0, n_per_env=3):
 
 def test_same_seed_gives_identical_results(world):
     tr = _random_trajectories()
-    a = simulate(Params(), CFG, world, tr, APPROACHES, chunk=4)
-    b = simulate(Params(), CFG, world, tr, APPROACHES, chunk=4)
+    a = simulate(PROTO, world, tr, APPROACHES, chunk=4)
+    b = simulate(PROTO, world, tr, APPROACHES, chunk=4)
     for x, y in zip(a.metrics, b.metrics):
         np.testing.assert_array_equal(x, y)
-    _, t1 = simulate_trace(Params(), CFG, world, tr, 0, APPROACHES, seed=1)
-    _, t2 = simulate_trace(Params(), CFG, world, tr, 0, APPROACHES, seed=2)
+    _, t1 = simulate_trace(PROTO, world, tr, 0, APPROACHES, seed=1)
+    _, t2 = simulate_trace(PROTO, world, tr, 0, APPROACHES, seed=2)
     walking = t1.observation.speed > 0
     assert walking.any()
     assert not np.allclose(t1.observation.theta[walking], t2.observation.theta[walking])
@@ -316,9 +317,9 @@ def test_same_seed_gives_identical_results(world):
 
 def test_batched_equals_one_by_one(world):
     tr = _random_trajectories()
-    batched = simulate(Params(), CFG, world, tr, APPROACHES, chunk=4)
+    batched = simulate(PROTO, world, tr, APPROACHES, chunk=4)
     for i in range(len(tr.env)):
-        one, _ = simulate_trace(Params(), CFG, world, tr, i, APPROACHES)
+        one, _ = simulate_trace(PROTO, world, tr, i, APPROACHES)
         for x, y in zip(batched.metrics, one.metrics):
             np.testing.assert_allclose(x[i], y, rtol=1e-5, atol=1e-5)
         assert batched.duration_s[i] == pytest.approx(float(one.duration_s), abs=1e-5)
@@ -329,14 +330,16 @@ def test_batched_equals_one_by_one(world):
 
 def test_figures_from_one_trajectory(world, tmp_path):
     from jaxplace.belief import significance_stats
+    from jaxplace.evaluation.spread import belief_std_curve
+    from jaxplace.params import Params
     from jaxplace.planner import default_model, plan_states
-    from jaxplace.sim import figures
+    from jaxplace.plots import simulation as figures
     from jaxplace.sim.world import env_world, scene
 
     tr = _random_trajectories()
     i = 4  # a trajectory in the flat
     model = default_model()
-    _, trace = simulate_trace(Params(), CFG, world, tr, i, APPROACHES, model)
+    _, trace = simulate_trace(PROTO, world, tr, i, APPROACHES, model)
     # Fig. 2 by hand from the observations the closed loop recorded at its updates
     we = env_world(world, int(tr.env[i]))
     obs = trace.observation
@@ -347,7 +350,7 @@ def test_figures_from_one_trajectory(world, tmp_path):
         [np.asarray(significance_stats(p.belief[u], jnp.asarray(reach[u]))[1]) for u in range(len(obs.cell))]
     )
     ok = trace.active[::5] & np.asarray(p.valid)
-    got = figures.belief_std_curve(Params(), CFG, world, tr, model, n_max=8, index=[i])
+    got = belief_std_curve(PROTO, world, tr, model, n_max=8, index=[i])
     np.testing.assert_allclose(got, stds[ok].mean(axis=0), rtol=1e-5, atol=1e-7)
     assert got[0] > 0
     env = (corridor_env(), flat_env())[int(tr.env[i])]

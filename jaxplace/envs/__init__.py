@@ -13,8 +13,8 @@ import json
 from functools import cache
 from importlib import resources
 
-from jaxplace.environment import Environment, parse_environment
 from jaxplace.errors import InputError, Where
+from jaxplace.formats.environment import Environment, parse_environment
 
 DEFAULT = "apartment"
 
@@ -55,7 +55,7 @@ def load_builtin(name: str) -> Environment:
     where = Where(file=f"<built-in {name}>")
     if isinstance(obj, dict) and isinstance(obj.get("map_file"), str):  # a map file beside the JSON
         with resources.as_file(data_file(obj["map_file"])) as map_path:
-            return parse_environment(dict(obj, map_file=str(map_path)), where, None, name=name)
+            return parse_environment(dict(obj, map_file=str(map_path)), where, map_path.parent, name=name)
     return parse_environment(obj, where, None, name=name)
 
 

@@ -1,4 +1,4 @@
-"""Seeded generator of the 8 built-in apartments (issue 3, paper IV-A).
+"""Seeded generator of the 8 built-in apartments (paper IV-A).
 
 The paper evaluates in 8 simulated homes of 100 to 150 m^2 at 0.25 m with 110
 objects of the 17 classes, built in the V-REP editor; those homes were not
@@ -35,9 +35,9 @@ One apartment:
 
 Everything is drawn from ``np.random.default_rng(seed)``: the same seed gives the
 same apartments. Each home also stores 16 waypoint cells for detours (see
-``jaxplace.sim.people.environment_waypoints``) under the JSON key ``"waypoints"``
+``jaxplace.formats.environment.default_waypoints``) under the JSON key ``"waypoints"``
 and its rooms and doorways (``"rooms"``, ``"doors"``), which the environment loader
-ignores.
+keeps as metadata.
 """
 
 from __future__ import annotations
@@ -51,7 +51,8 @@ from typing import NamedTuple
 import numpy as np
 from scipy import ndimage
 
-from jaxplace.environment import Environment
+from jaxplace import grid
+from jaxplace.formats.environment import Environment, default_waypoints
 from jaxplace.interaction import ACTIVITY_OF, CLASS_INDEX, CLASSES
 
 RESOLUTION = 0.25  # m per cell
@@ -238,13 +239,6 @@ def _carve_doors(rng: np.random.Generator, free: np.ndarray, splits: list[_Split
 # --------------------------------------------------------------------------- furniture
 
 
-def _connected(free: np.ndarray) -> bool:
-    """All free cells in one component (4-connectivity equals the 8-connected moves
-    without corner cutting of SPEC 2: a diagonal step needs both orthogonal cells)."""
-    _, n = ndimage.label(free)
-    return n == 1
-
-
 def wide_space(free: np.ndarray) -> np.ndarray:
     """Free cells whose 3 x 3 neighbourhood is free (a 0.75 m body fits there)."""
     return ndimage.binary_erosion(free, structure=np.ones((3, 3), bool), border_value=0)
@@ -253,8 +247,7 @@ def wide_space(free: np.ndarray) -> np.ndarray:
 def wide_reach_ok(free: np.ndarray, obj_cells: list[tuple[int, int]]) -> bool:
     """The wide space is one component and touches (8-neighbourhood) every object cell."""
     wide = wide_space(free)
-    lab, n = ndimage.label(wide)
-    if n != 1:
+    if not grid.is_connected(wide):
         return False
     near = ndimage.binary_dilation(wide, structure=np.ones((3, 3), bool))
     return all(near[c] for c in obj_cells)
@@ -321,7 +314,7 @@ def _place(
         # the front cell and the cells next to it stay clear of any furniture
         trial = free.copy()
         trial[block] = False
-        if not _connected(trial) or not wide_reach_ok(trial, [*obj_cells, front]):
+        if not grid.is_connected(trial) or not wide_reach_ok(trial, [*obj_cells, front]):
             continue
         free[block] = False
         furniture[block] = True
@@ -357,7 +350,7 @@ def _try_home(rng: np.random.Generator, classes: list[str], name: str) -> Home |
     for r0, c0, r1, c1 in rects:
         free[r0:r1, c0:c1] = True
     doors = _carve_doors(rng, free, splits)
-    if doors is None or not _connected(free):
+    if doors is None or not grid.is_connected(free):
         return None
     by_size = sorted(range(len(rects)), key=lambda k: -((rects[k][2] - rects[k][0]) * (rects[k][3] - rects[k][1])))
     kinds = _room_kinds(rng, len(rects))
@@ -398,11 +391,9 @@ def _try_home(rng: np.random.Generator, classes: list[str], name: str) -> Home |
         name=name,
         obj_name=tuple(names),
     )
-    from jaxplace.sim.people import environment_waypoints
-
     return Home(
         env=env,
-        waypoints=environment_waypoints(env, NUM_WAYPOINTS),
+        waypoints=default_waypoints(env, NUM_WAYPOINTS),
         rooms=tuple(rooms),
         doors=tuple(doors),
         area_m2=rows * cols * RESOLUTION**2,

@@ -1,85 +1,67 @@
-"""Closed-loop evaluation (issue 3, SPEC 10 and 11).
+"""The closed-loop simulation of SPEC 10 and 11, one concept per module:
 
-* ``config``: ``SimConfig``, every setting of the protocol and its default;
-* ``people``: the ground-truth routine, training sequences, test trajectories;
+* ``settings``: every setting by its kind (dynamic ``SimParams``, static
+  ``SimStatic``, host ``Sampling``; ``Protocol``, ``SETTINGS``, ``protocol``);
+* ``routines``: the ground-truth daily routine and the training sequences;
+* ``sampling``: test trajectories and training paths (host);
+* ``world``: environments padded into one batched ``World`` of cached tables;
+* ``motion``: bodies moving along the grid graph;
+* ``person``: the simulated person and what the robot observes;
+* ``dynamics``: the robot's pluggable motion backend (``KINEMATIC``);
+* ``policies``: the approaches (jaxplace, Predictive, Q-learning, Follower, Static,
+  Oracle), one interface, ``register`` for your own;
 * ``qlearning``: the Q-learning baseline's learned goal values and posterior;
-* ``world``: environments padded into one batched ``World`` of cached arrays;
-* ``dynamics``: the robot's pluggable motion step (``KINEMATIC``);
-* ``policies``: the approaches (jaxplace, Predictive, Q-learning, Follower,
-  Static, Oracle), one interface, ``register`` for your own;
-* ``simulate``: the closed loop in JAX (``from jaxplace.sim.simulate import
-  simulate``; the function is not re-exported here so that it does not hide the
-  module), ``simulate_trace`` for one trajectory with its full record;
-* ``metrics``: per-trajectory metrics of Table I;
-* ``figures`` (matplotlib; import it yourself): Fig. 2, Fig. 4, an animation.
+* ``metrics``: the per-trajectory metrics;
+* ``loop``: the closed loop in JAX (jit, vmap, grad);
+* ``driver``: the host driver (``simulate``, ``simulate_trace``).
 """
 
-from jaxplace.sim.config import SimConfig
-from jaxplace.sim.dynamics import KINEMATIC, Dynamics, EdgeState
+from jaxplace.sim.driver import simulate, simulate_trace
+from jaxplace.sim.dynamics import BACKENDS, KINEMATIC, Dynamics
+from jaxplace.sim.loop import Result, Trace, person_observations, simulate_batch, simulate_worlds
 from jaxplace.sim.metrics import METRICS, Metrics
-from jaxplace.sim.people import (
-    RoutineModel,
-    Trajectories,
-    default_routine,
-    environment_waypoints,
-    load_waypoints,
-    make_trajectories,
-    training_sequences,
-)
-from jaxplace.sim.policies import (
-    APPROACHES,
-    LABELS,
-    POLICIES,
-    Decision,
-    PolicyInfo,
-    PolicyState,
-    register,
-)
-from jaxplace.sim.simulate import (
-    Result,
-    SimParams,
-    SimStatic,
-    Trace,
-    person_observations,
-    settings,
-    simulate_batch,
-    simulate_trace,
-    simulate_worlds,
-)
-from jaxplace.sim.world import EnvWorld, World, build_world, env_world
+from jaxplace.sim.motion import EdgeState
+from jaxplace.sim.policies import APPROACHES, LABELS, POLICIES, Decision, PolicyInfo, PolicyState, register
+from jaxplace.sim.routines import RoutineModel, default_routine, training_sequences
+from jaxplace.sim.sampling import Trajectories, make_trajectories
+from jaxplace.sim.settings import SETTINGS, Protocol, Sampling, SimParams, SimStatic, protocol
+from jaxplace.sim.world import EnvWorld, World, build_world, env_world, with_goal_values
 
 __all__ = [
-    "SimConfig",
+    "APPROACHES",
+    "BACKENDS",
     "KINEMATIC",
+    "LABELS",
+    "METRICS",
+    "POLICIES",
+    "SETTINGS",
+    "Decision",
     "Dynamics",
     "EdgeState",
-    "METRICS",
+    "EnvWorld",
     "Metrics",
-    "RoutineModel",
-    "Trajectories",
-    "default_routine",
-    "environment_waypoints",
-    "load_waypoints",
-    "make_trajectories",
-    "training_sequences",
-    "APPROACHES",
-    "LABELS",
-    "POLICIES",
-    "Decision",
     "PolicyInfo",
     "PolicyState",
-    "register",
+    "Protocol",
     "Result",
+    "RoutineModel",
+    "Sampling",
     "SimParams",
     "SimStatic",
     "Trace",
+    "Trajectories",
+    "World",
+    "build_world",
+    "default_routine",
+    "env_world",
+    "make_trajectories",
     "person_observations",
-    "settings",
+    "protocol",
+    "register",
+    "simulate",
     "simulate_batch",
     "simulate_trace",
     "simulate_worlds",
-    "EnvWorld",
-    "World",
-    "build_world",
-    "env_world",
+    "training_sequences",
+    "with_goal_values",
 ]

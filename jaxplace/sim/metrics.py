@@ -28,6 +28,12 @@ BETTER: dict[str, str] = {
     "distance_to_person_m": "higher",
     "distance_travelled_m": "lower",
 }
+#: Column labels of each metric in tables and figures.
+LABELS: dict[str, str] = {
+    "time_to_assist_s": "Time until assistance [s]",
+    "distance_to_person_m": "Distance to person [m]",
+    "distance_travelled_m": "Distance travelled [m]",
+}
 
 
 class MetricsAcc(NamedTuple):

@@ -2,7 +2,7 @@
 
 A policy is a pure function called at every planner update (``f_update``)::
 
-    policy(params, obs, state, world, info) -> (Decision, state)
+    policy(params, obs, state, world, info, static) -> (Decision, state)
 
 * ``params``: the planner's ``Params``;
 * ``obs``: the ``planner.Observation`` of the person (cell, noisy heading, speed,
@@ -13,7 +13,8 @@ A policy is a pure function called at every planner update (``f_update``)::
 * ``world``: the environment's ``EnvWorld`` (maps, objects, distance tables);
 * ``info``: a ``PolicyInfo`` with what the simulator computed once for all
   approaches (the paper's planner output for this observation) and ground truth
-  only references may read (the person's next object with ``h = 1``).
+  only references may read (the person's next object with ``h = 1``);
+* ``static``: the loop's ``settings.SimStatic`` (static bounds of any loop a policy runs).
 
 It returns a ``Decision``: a target cell and whether to move at all (``move =
 False``: stand still where it is, even between cells). Between updates the robot
@@ -37,11 +38,11 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float, Int
 
-from jaxplace import geodesic
+from jaxplace.grid import NEIGHBOURS, STEP_CELLS
 from jaxplace.params import Params
 from jaxplace.planner import Observation, Plan
 from jaxplace.sim import qlearning
-from jaxplace.sim.dynamics import unrolled_while
+from jaxplace.sim.motion import bounded_while
 from jaxplace.sim.world import EnvWorld, cell_dist, step_towards
 
 
@@ -70,7 +71,7 @@ class Decision(NamedTuple):
     move: Bool[Array, ""]  # False: stand still
 
 
-Policy = Callable[[Params, Observation, PolicyState, EnvWorld, PolicyInfo], tuple[Decision, PolicyState]]
+Policy = Callable[[Params, Observation, PolicyState, EnvWorld, PolicyInfo, object], tuple[Decision, PolicyState]]
 
 
 def init_state(world: EnvWorld) -> PolicyState:
@@ -85,21 +86,21 @@ def _stay(obs: Observation) -> Decision:
 # --------------------------------------------------------------------------- the approaches
 
 
-def jaxplace_policy(params, obs, state, world, info):
+def jaxplace_policy(params, obs, state, world, info, static):
     """The paper's approach: the SPEC 9 target (stay if no help is expected)."""
     p = info.plan
     go = p.valid & (p.utility_max > 0)
     return Decision(jnp.where(go, p.target, obs.robot_cell), go), state
 
 
-def predictive_policy(params, obs, state, world, info):
+def predictive_policy(params, obs, state, world, info, static):
     """Bruckschen et al. 2019 [2]: the cell of the most likely next object, whatever h."""
     p = info.plan
     j = jnp.argmax(p.belief[0])
     return Decision(jnp.where(p.valid, world.obj_cell[j], obs.robot_cell), p.valid), state
 
 
-def qlearning_policy(params, obs, state, world, info):
+def qlearning_policy(params, obs, state, world, info, static):
     """Bayoumi and Bennewitz [4]: goal inference from the observed path alone.
 
     Each update scores the person's move from the cell observed at the previous
@@ -123,12 +124,13 @@ def qlearning_policy(params, obs, state, world, info):
 
 
 def follow_cell(
-    world: EnvWorld, person: Int[Array, "2"], robot: Int[Array, "2"], distance: Float[Array, ""]
+    world: EnvWorld, person: Int[Array, "2"], robot: Int[Array, "2"], distance: Float[Array, ""], max_steps: int
 ) -> Int[Array, "2"]:
     """The cell on the shortest path from the person to the robot, as far from the
-    person as possible without exceeding ``distance`` metres of path."""
-    nb = jnp.asarray(geodesic.NEIGHBOURS)
-    step_len = jnp.asarray(geodesic.STEP_CELLS) * world.resolution
+    person as possible without exceeding ``distance`` metres of path (at most
+    ``max_steps`` steps, static)."""
+    nb = jnp.asarray(NEIGHBOURS)
+    step_len = jnp.asarray(STEP_CELLS) * world.resolution
 
     def cond(c):
         cell, walked, done = c
@@ -141,25 +143,25 @@ def follow_cell(
         ok = (k >= 0) & (walked + step_len[kk] <= distance + 1e-6)
         return jnp.where(ok, cell + nb[kk], cell), walked + jnp.where(ok, step_len[kk], 0.0), ~ok
 
-    cell, _, _ = unrolled_while(cond, body, (person, jnp.zeros((), jnp.float32), jnp.array(False)), 5)
+    (cell, _, _), _ = bounded_while(cond, body, (person, jnp.zeros((), jnp.float32), jnp.array(False)), max_steps)
     return cell
 
 
-def follower_policy(params, obs, state, world, info):
+def follower_policy(params, obs, state, world, info, static):
     """Tee et al. [3]: no prediction; keep ``follow_distance`` behind the person along
     the path (stand still while within it)."""
     d = cell_dist(world, obs.robot_cell, obs.cell)
     far = d > info.follow_distance
-    target = follow_cell(world, obs.cell, obs.robot_cell, info.follow_distance)
+    target = follow_cell(world, obs.cell, obs.robot_cell, info.follow_distance, static.follow_steps)
     return Decision(jnp.where(far, target, obs.robot_cell), far), state
 
 
-def static_policy(params, obs, state, world, info):
+def static_policy(params, obs, state, world, info, static):
     """Reference: never moves on its own (it only answers calls, then stays there)."""
     return _stay(obs), state
 
 
-def oracle_policy(params, obs, state, world, info):
+def oracle_policy(params, obs, state, world, info, static):
     """Reference: knows the person's next object with h = 1 and waits there."""
     k = info.oracle_object
     go = k >= 0
@@ -216,7 +218,8 @@ def decide(
     state: PolicyState,
     world: EnvWorld,
     info: PolicyInfo,
+    static,
 ) -> tuple[Decision, PolicyState]:
     """Run policy ``policies[index]`` (``lax.switch``: vmappable over ``index``)."""
-    branches = [lambda op, f=f: f(*op) for f in policies]
+    branches = [lambda op, f=f: f(*op, static) for f in policies]
     return jax.lax.switch(index, branches, (params, obs, state, world, info))

@@ -9,7 +9,7 @@ What is implemented (in the spirit of ref. [4], not a re-implementation of its c
   of a move ``s -> s'`` is minus its *learned* cost
   ``len(s, s') * (c(s) + c(s')) / 2`` (metres times a per-cell factor).
 - Learning from the training trajectories: the 128 training sequences walked on the
-  map (``people.training_paths``) give a visit count per cell; ``c(s) = 1 + kappa *
+  map (``sampling.training_paths``) give a visit count per cell; ``c(s) = 1 + kappa *
   (1 - rho(s))`` with ``rho`` the visit density (smoothed by a Gaussian of
   ``smooth`` cells, divided by its 95th percentile over visited cells, clipped to
   [0, 1]): cells people use cost their length, cells nobody walked cost up to
@@ -45,8 +45,10 @@ from jax.typing import ArrayLike
 from jaxtyping import Array, Bool, Float, Int
 from scipy import ndimage
 
-from jaxplace.environment import Environment
-from jaxplace.sim.config import SimConfig
+from jaxplace.formats.environment import Environment
+from jaxplace.grid import STEP_CELLS, neighbour_values
+from jaxplace.padding import pad_grid
+from jaxplace.sim.settings import Sampling
 
 KAPPA = 1.0  # extra cost factor of cells nobody walked
 SMOOTH = 1.0  # cells, Gaussian smoothing of the visit counts
@@ -93,8 +95,6 @@ def goal_values(
     """``V_g`` for every goal by value iteration to the Bellman fixed point (module
     doc): ``-inf`` where ``g`` is unreachable, on blocked cells, and everywhere for a
     goal outside the grid or on a blocked cell."""
-    from jaxplace.geodesic import STEP_CELLS, neighbour_values
-
     free = jnp.asarray(free, bool)
     cost = jnp.asarray(cost, jnp.float32)
     goals = jnp.asarray(goals, jnp.int32)
@@ -136,8 +136,6 @@ def q_values(
 ) -> Float[Array, "8 K H W"]:
     """``Q_g(s, a) = -cost(s, s + a) + V_g(s + a)`` for the 8 moves (SPEC order);
     ``-inf`` for moves that are not allowed."""
-    from jaxplace.geodesic import STEP_CELLS, neighbour_values
-
     values = jnp.asarray(values, jnp.float32)
     cost = jnp.asarray(cost, jnp.float32)
     free = jnp.asarray(free, bool)
@@ -160,21 +158,22 @@ def destination_prior(paths_objects: Sequence[Sequence[int]], k: int) -> np.ndar
 
 def learn(
     env: Environment,
+    world,
+    tables,
     sequences: Sequence[Sequence[str]],
     seed: int = 0,
-    config: SimConfig = SimConfig(),
-    waypoints: np.ndarray | None = None,
+    sampling: Sampling = Sampling(),
     kappa: float = KAPPA,
     smooth: float = SMOOTH,
-    shape: tuple[int, int] | None = None,
 ) -> QModel:
     """The Q-learning model of one map from the training class sequences walked on it
-    (``people.training_paths``). ``shape``: compute on the map padded to it (one
-    compilation for many maps); the result is cropped back."""
-    from jaxplace.sim.people import pad_free, training_paths
+    (``sampling.training_paths`` on its ``world.EnvWorld`` and ``world.HostTables``).
+    Values are computed on the world's padded map (one compilation for many maps)
+    and cropped back."""
+    from jaxplace.sim.sampling import training_paths
 
-    walked = training_paths(env, sequences, seed, config, waypoints, shape=shape)
-    free = pad_free(env.free, shape)
+    walked = training_paths(env, world, tables, sequences, seed, sampling)
+    free = pad_grid(env.free, tables.cell_index.shape)
     visits = visit_counts(free.shape, [p.cells for p in walked])
     cost = learned_cost(free, visits, kappa, smooth)
     k = env.num_objects
@@ -187,17 +186,15 @@ def learn(
 
 def learn_all(
     envs: Sequence[Environment],
+    world,
     sequences: Sequence[Sequence[str]],
     seed: int = 0,
-    config: SimConfig = SimConfig(),
-    waypoints: Sequence[np.ndarray] | None = None,
+    sampling: Sampling = Sampling(),
 ) -> list[QModel]:
-    """``learn`` on every environment (the same training sequences on each map)."""
-    shape = (max(e.shape[0] for e in envs), max(e.shape[1] for e in envs))
-    return [
-        learn(e, sequences, seed, config, None if waypoints is None else waypoints[i], shape=shape)
-        for i, e in enumerate(envs)
-    ]
+    """``learn`` on every environment of ``world`` (the same training sequences on each map)."""
+    from jaxplace.sim.world import env_world, host_tables
+
+    return [learn(e, env_world(world, i), host_tables(world, i), sequences, seed, sampling) for i, e in enumerate(envs)]
 
 
 def stack_values(models: Sequence[QModel], shape: tuple[int, int], k: int) -> tuple[np.ndarray, np.ndarray]:

@@ -7,14 +7,17 @@ object and waypoint counts) to common static shapes and caches, per environment:
   object, inverse distances, components, snapping);
 * an **all-pairs** geodesic table ``pair_dist[F, F]`` over the free cells (metres,
   ``inf`` between components), computed exactly with ``geodesic.distance_cells`` in
-  batches of source cells. The robot's target is an arbitrary cell that changes at
-  ``f_update``, and the table gives ``d_target(Y)`` for every target without a new
-  distance transform: a 50 x 50 home with 2,000 free cells is 16 MB of float32;
-* the neighbour table ``neighbours[F, 8]`` (SPEC 2 moves: 8-connected, no corner
-  cutting), so a shortest-path step towards any target is 8 table look-ups
-  (``step_towards``, SPEC 2's step rule and tie order);
-* waypoint cells (detours), the direction each object is faced from, and the goal
-  values of the Q-learning baseline.
+  batches of source cells. It is the one source of distances between cells for the
+  simulator and for everything computed on the host before it (trajectory
+  durations, the Q-learning baseline's training paths, replays): the robot's target
+  is an arbitrary cell that changes at ``f_update``, and the table gives
+  ``d_target(Y)`` for every target without a new distance transform (a 50 x 50 home
+  with 2,000 free cells is 16 MB of float32);
+* the neighbour table ``neighbours[F, 8]`` (``grid.allowed_moves``), so a
+  shortest-path step towards any target is 8 table look-ups (``step_towards``,
+  ``grid.shortest_step``);
+* waypoint cells (detours), the direction each object is faced from, which objects
+  call for help, and the goal values of the Q-learning baseline (``with_goal_values``).
 
 A ``World`` is the same NamedTuple as ``EnvWorld`` with a leading environment axis;
 ``env_world(world, e)`` takes one out. Everything is a plain array, so the
@@ -24,6 +27,7 @@ simulator can ``vmap`` over trajectories with one ``EnvWorld`` shared.
 from __future__ import annotations
 
 import math
+import time
 from typing import NamedTuple
 
 import jax
@@ -31,9 +35,10 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
-from jaxplace import geodesic
-from jaxplace.environment import Environment, padded_arrays
+from jaxplace import geodesic, grid
+from jaxplace.formats.environment import Environment, padded_arrays, waypoints_of
 from jaxplace.interaction import NUM_CLASSES, default_help
+from jaxplace.padding import pad_axis, pad_grid
 from jaxplace.params import FieldConfig
 from jaxplace.planner import Fields, Scene, make_scene, prepare, static_sizes
 
@@ -87,8 +92,8 @@ def env_world(world: World, e) -> EnvWorld:
 
 
 def scene(w: EnvWorld) -> Scene:
-    """The planner's ``Scene`` of an environment."""
-    return Scene(w.free, w.resolution, w.obj_cell, w.obj_class, w.obj_valid)
+    """The planner's ``Scene`` of an environment (help flags resolved per object)."""
+    return Scene(w.free, w.resolution, w.obj_cell, w.obj_class, w.obj_valid, w.obj_help.astype(jnp.int32))
 
 
 def index_of(w: EnvWorld, cell: Int[Array, "2"]) -> Int[Array, ""]:
@@ -112,20 +117,51 @@ def cell_dist(w: EnvWorld, a: Int[Array, "2"], b: Int[Array, "2"]) -> Float[Arra
 
 
 def step_towards(w: EnvWorld, cell: Int[Array, "2"], target: Int[Array, "2"]) -> Int[Array, ""]:
-    """SPEC 2 shortest-path step from ``cell`` towards ``target``: the neighbour index
-    (0..7, SPEC order) of the first allowed move ``Y`` with
-    ``cost(X,Y) + d_target(Y) <= min + 1e-4 r``; -1 at the target or if none exists."""
+    """SPEC 2 shortest-path step from ``cell`` towards ``target`` (``grid.shortest_step``
+    on the table's distances): the neighbour index (0..7, SPEC order); -1 at the
+    target or if none exists."""
     i = index_of(w, cell)
     t = index_of(w, target)
     f = w.pair_dist.shape[0]
     nb = w.neighbours[jnp.clip(i, 0, f - 1)]  # [8]
-    cost = jnp.asarray(geodesic.STEP_CELLS) * w.resolution
-    total = jnp.where(nb >= 0, cost + table_dist(w, nb, jnp.broadcast_to(t, nb.shape)), jnp.inf)
-    best = jnp.min(total)
-    first = jnp.argmax(total <= best + 1e-4 * w.resolution).astype(jnp.int32)
+    first, best = grid.shortest_step(table_dist(w, nb, jnp.broadcast_to(t, nb.shape)), nb >= 0, w.resolution)
     here = table_dist(w, i, t)
     ok = (i >= 0) & jnp.isfinite(here) & (here > 0) & jnp.isfinite(best)
     return jnp.where(ok, first, -1)
+
+
+@jax.jit
+def _step_tables(w: EnvWorld, targets: Int[Array, "S 2"]) -> Int[Array, "S F"]:
+    return jax.vmap(lambda t: jax.vmap(lambda c: step_towards(w, c, t))(w.free_cells))(targets)
+
+
+def step_tables(w: EnvWorld, targets) -> np.ndarray:
+    """``step_towards`` from every table row towards each of ``targets`` (host
+    numpy, int32 [S, F]): a whole path to a target is then one look-up per step."""
+    return np.asarray(_step_tables(w, jnp.asarray(targets, jnp.int32).reshape(-1, 2)))
+
+
+class HostTables(NamedTuple):
+    """One environment's tables as numpy arrays, for host-side code (sampling)."""
+
+    cell_index: np.ndarray  # int32 [H, W]
+    pair_dist: np.ndarray  # float32 [F, F]
+    resolution: float
+
+    def dist(self, a, b) -> np.ndarray:
+        """Metres between cells ``a`` [..., 2] and ``b`` [..., 2] (inf apart or blocked)."""
+        a, b = np.asarray(a), np.asarray(b)
+        i = self.cell_index[a[..., 0], a[..., 1]]
+        j = self.cell_index[b[..., 0], b[..., 1]]
+        d = self.pair_dist[np.maximum(i, 0), np.maximum(j, 0)]
+        return np.where((i >= 0) & (j >= 0), d, np.inf)
+
+
+def host_tables(world: World, e: int) -> HostTables:
+    """Environment ``e``'s distance tables on the host."""
+    return HostTables(
+        np.asarray(world.cell_index[e]), np.asarray(world.pair_dist[e]), float(np.asarray(world.resolution[e]))
+    )
 
 
 # --------------------------------------------------------------------------- building
@@ -147,22 +183,21 @@ def object_facing(free: np.ndarray, cells: np.ndarray) -> np.ndarray:
     return out
 
 
+_allowed_moves = jax.jit(grid.allowed_moves)
+
+
 def neighbour_table(free: np.ndarray, index: np.ndarray, cells: np.ndarray) -> np.ndarray:
-    """Table row of each allowed move from each free cell (SPEC 2), -1 where not allowed."""
+    """Table row of each allowed move from each free cell (``grid.allowed_moves``),
+    -1 where not allowed. Int32 [F, 8]."""
     h, w = free.shape
-    out = np.full((len(cells), 8), -1, np.int32)
-    padded = np.zeros((h + 2, w + 2), bool)
-    padded[1:-1, 1:-1] = free
-    for n, (dr, dc) in enumerate(geodesic.NEIGHBOURS.tolist()):
-        rr, cc = cells[:, 0] + dr, cells[:, 1] + dc
-        ok = padded[rr + 1, cc + 1]
-        if dr != 0 and dc != 0:
-            ok &= padded[cells[:, 0] + dr + 1, cells[:, 1] + 1] & padded[cells[:, 0] + 1, cells[:, 1] + dc + 1]
-        out[ok, n] = index[rr[ok], cc[ok]]
-    return out
+    allowed = np.asarray(_allowed_moves(jnp.asarray(free)))[:, cells[:, 0], cells[:, 1]].T  # [F, 8]
+    rr = cells[:, 0:1] + grid.NEIGHBOURS[None, :, 0]
+    cc = cells[:, 1:2] + grid.NEIGHBOURS[None, :, 1]
+    target = index[np.clip(rr, 0, h - 1), np.clip(cc, 0, w - 1)]
+    return np.where(allowed, target, -1).astype(np.int32)
 
 
-_prepare = jax.jit(prepare, static_argnames=("config", "max_steps", "snap_cells"))
+_prepare = jax.jit(prepare, static_argnames=("max_steps", "snap_cells", "how"))
 
 
 @jax.jit
@@ -193,38 +228,50 @@ def pair_table(free: np.ndarray, cells: np.ndarray, resolution: float, size: int
     return out
 
 
+def distance_tables(envs: list[Environment], shape: tuple[int, int] | None = None) -> list[HostTables]:
+    """Each environment's distance tables (host) on the maps padded to one shape, as
+    ``build_world`` computes them (without the rest of the world)."""
+    h = max(max(e.shape[0] for e in envs), shape[0] if shape else 0)
+    w = max(max(e.shape[1] for e in envs), shape[1] if shape else 0)
+    out = []
+    for env in envs:
+        free = pad_grid(env.free, (h, w))
+        cells = np.argwhere(free).astype(np.int32)
+        index = np.full((h, w), -1, np.int32)
+        index[cells[:, 0], cells[:, 1]] = np.arange(len(cells), dtype=np.int32)
+        out.append(HostTables(index, pair_table(free, cells, env.resolution, len(cells)), float(env.resolution)))
+    return out
+
+
 def distance_values(fields_dist: Array) -> Array:
     """Goal values ``-d_j(X)`` (the optimal values of a unit-speed walker with step
-    cost = length), used for the Q-learning baseline when no learned values are given."""
+    cost = length), used for the Q-learning baseline until learned values are set."""
     return jnp.where(jnp.isfinite(fields_dist), -fields_dist, -jnp.inf)
 
 
 def build_world(
     envs: list[Environment],
-    waypoints: list[np.ndarray] | None = None,
     *,
     help: np.ndarray | None = None,
     field_config: FieldConfig = FieldConfig(),
-    q_values: list[np.ndarray] | None = None,
-    q_log_prior: list[np.ndarray] | None = None,
     shape: tuple[int, int] | None = None,
     num_objects: int | None = None,
     num_free: int | None = None,
+    how: geodesic.Relaxation = geodesic.DEFAULT_RELAXATION,
 ) -> tuple[World, WorldInfo]:
-    """Pad ``envs`` (with their waypoint cells) into one batched ``World``.
+    """Pad ``envs`` (with their waypoints, ``formats.environment.waypoints_of``) into
+    one batched ``World``.
 
-    ``help``: h per class (default SPEC 3) for the calls; ``q_values`` /
-    ``q_log_prior``: per-env ``[K_e, H_e, W_e]`` goal values and ``[K_e]`` log goal
-    prior of the Q-learning baseline (``qlearning.learn``; default ``-distance`` and
-    uniform); ``shape`` / ``num_objects`` / ``num_free`` force larger padding
-    (so that worlds built apart share one compiled simulator).
+    ``help``: h per class (default SPEC 3) for objects whose environment gives no
+    flag of their own; ``shape`` / ``num_objects`` / ``num_free`` force larger
+    padding (so that worlds built apart share one compiled simulator); ``how``: the
+    distance transform's settings. The Q-learning goal values start as ``-distance``
+    with a uniform prior (``with_goal_values`` sets learned ones).
     """
-    import time
-
     t0 = time.perf_counter()
     if not envs:
         raise ValueError("build_world: no environments")
-    waypoints = [np.zeros((0, 2), np.int32)] * len(envs) if waypoints is None else waypoints
+    waypoints = [waypoints_of(e) for e in envs]
     help_cls = default_help() if help is None else np.asarray(help, bool)
     if help_cls.shape != (NUM_CLASSES,):
         raise ValueError("build_world: help must be [17]")
@@ -234,43 +281,20 @@ def build_world(
     p = max(max(len(x) for x in waypoints), 1)
     counts = [int(e.free.sum()) for e in envs]
     f = max(max(counts), num_free or 0)
-    res = [e.resolution for e in envs]
-    sizes = static_sizes(field_config, res)
+    sizes = static_sizes(field_config, [e.resolution for e in envs])
 
     parts = []
-    for n_env, env in enumerate(envs):
-        free, _, cell, cls, valid = padded_arrays(env, (h, w), k)
-        facing = np.zeros(k, np.float32)
-        facing[: env.num_objects] = object_facing(free, env.obj_cell)
-        ohelp = help_cls[cls] & valid
-        wp = np.asarray(waypoints[n_env], np.int32).reshape(-1, 2)
-        wp_cell = np.zeros((p, 2), np.int32)
-        wp_valid = np.zeros(p, bool)
-        wp_cell[: len(wp)] = wp
-        wp_valid[: len(wp)] = True
+    for env, wp in zip(envs, waypoints):
+        free, _, cell, cls, valid, _ = padded_arrays(env, (h, w), k)
+        facing = pad_axis(object_facing(free, env.obj_cell), 0, k, 0.0)
+        ohelp = pad_axis(env.help_flags(help_cls), 0, k, False)
         cells = np.argwhere(free).astype(np.int32)  # row-major
         index = np.full((h, w), -1, np.int32)
         index[cells[:, 0], cells[:, 1]] = np.arange(len(cells), dtype=np.int32)
-        nbrs = np.full((f, 8), -1, np.int32)
-        nbrs[: len(cells)] = neighbour_table(free, index, cells)
-        free_cells = np.zeros((f, 2), np.int32)
-        free_cells[: len(cells)] = cells
-        pairs = pair_table(free, cells, env.resolution, f)
-        sc = make_scene(free, env.resolution, cell, cls, valid)
-        fields = _prepare(sc, field_config, **sizes)
-        if q_values is not None and q_values[n_env] is not None:
-            qv = np.full((k, h, w), -np.inf, np.float32)
-            q = np.asarray(q_values[n_env], np.float32)
-            qv[: q.shape[0], : q.shape[1], : q.shape[2]] = q
-            qv = jnp.asarray(qv)
-        else:
-            qv = distance_values(fields.dist)
+        sc = make_scene(free, env.resolution, cell, cls, valid, ohelp.astype(np.int32))
+        fields = _prepare(sc, field_config, how=how, **sizes)
         qp = np.full(k, -np.inf, np.float32)
-        if q_log_prior is not None and q_log_prior[n_env] is not None:
-            lp = np.asarray(q_log_prior[n_env], np.float32)
-            qp[: len(lp)] = lp
-        else:
-            qp[: env.num_objects] = -np.log(max(env.num_objects, 1))
+        qp[: env.num_objects] = -np.log(max(env.num_objects, 1))
         parts.append(
             EnvWorld(
                 free=jnp.asarray(free),
@@ -281,13 +305,13 @@ def build_world(
                 obj_help=jnp.asarray(ohelp),
                 obj_facing=jnp.asarray(facing),
                 fields=fields,
-                wp_cell=jnp.asarray(wp_cell),
-                wp_valid=jnp.asarray(wp_valid),
+                wp_cell=jnp.asarray(pad_axis(np.asarray(wp, np.int32).reshape(-1, 2), 0, p, 0)),
+                wp_valid=jnp.asarray(pad_axis(np.ones(len(wp), bool), 0, p, False)),
                 cell_index=jnp.asarray(index),
-                free_cells=jnp.asarray(free_cells),
-                neighbours=jnp.asarray(nbrs),
-                pair_dist=jnp.asarray(pairs),
-                q_values=qv,
+                free_cells=jnp.asarray(pad_axis(cells, 0, f, 0)),
+                neighbours=jnp.asarray(pad_axis(neighbour_table(free, index, cells), 0, f, -1)),
+                pair_dist=jnp.asarray(pair_table(free, cells, env.resolution, f)),
+                q_values=distance_values(fields.dist),
                 q_log_prior=jnp.asarray(qp),
             )
         )
@@ -302,3 +326,35 @@ def build_world(
         build_seconds=time.perf_counter() - t0,
     )
     return world, info
+
+
+def with_goal_values(world: World, values: list[np.ndarray], log_prior: list[np.ndarray]) -> World:
+    """The world with the Q-learning baseline's learned goal values ``[K_e, H_e, W_e]``
+    and log goal priors ``[K_e]`` per environment (``-inf`` padding)."""
+    e, k, h, w = world.q_values.shape
+    qv = np.full((e, k, h, w), -np.inf, np.float32)
+    qp = np.full((e, k), -np.inf, np.float32)
+    for i, (v, lp) in enumerate(zip(values, log_prior)):
+        v = np.asarray(v, np.float32)
+        qv[i, : v.shape[0], : v.shape[1], : v.shape[2]] = v
+        qp[i, : len(lp)] = lp
+    return world._replace(q_values=jnp.asarray(qv), q_log_prior=jnp.asarray(qp))
+
+
+__all__ = [
+    "EnvWorld",
+    "HostTables",
+    "World",
+    "WorldInfo",
+    "build_world",
+    "cell_dist",
+    "distance_tables",
+    "env_world",
+    "host_tables",
+    "index_of",
+    "scene",
+    "step_tables",
+    "step_towards",
+    "table_dist",
+    "with_goal_values",
+]

@@ -1,32 +1,23 @@
 """Figures of the evaluation: the paper's Fig. 2 and Fig. 4, and an animation.
 
-* ``belief_std_curve`` / ``plot_belief_std`` (Fig. 2): the standard deviation of
-  ``bel^n`` over the reachable objects for ``n = 1 .. n_max`` (default 8), averaged
-  over every planner update of the test trajectories (the observations the planner
-  really gets in the closed loop, ``simulate.person_observations``).
+* ``plot_belief_std`` (Fig. 2): the curve of ``evaluation.spread.belief_std_curve``.
 * ``plot_trajectory`` (Fig. 4): one environment from above with the person's path
   and each approach's robot path.
 * ``animate_trajectory``: an animated GIF of one trajectory (matplotlib's
   ``PillowWriter``).
 
-matplotlib is imported inside the functions (the simulator does not need it).
+matplotlib is imported inside the functions (the simulator does not need it); every
+figure is written atomically (``formats.files.save_figure``).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 
-from jaxplace.belief import significance_stats
-from jaxplace.params import Params
-from jaxplace.planner import Model, plan
-from jaxplace.sim import simulate as sim
-from jaxplace.sim.config import SimConfig
+from jaxplace.formats.files import save_figure
 from jaxplace.sim.policies import LABELS
-from jaxplace.sim.world import World, env_world, scene
 
 #: One colour per approach (Table I order), the person in black.
 COLOURS = {
@@ -37,61 +28,6 @@ COLOURS = {
     "static": "tab:orange",
     "oracle": "tab:blue",
 }
-
-
-def _belief_std(params, model, world, obs, active, n_max):
-    """Mean over active observations of std_j(bel^n_j), for one environment."""
-    sc = scene(world)
-
-    def one(o):
-        p = plan(params, sc, world.fields, model, o, n_max)
-        reach = sc.obj_valid & jnp.isfinite(world.fields.dist[:, o.cell[0], o.cell[1]])
-        _, sigma = significance_stats(p.belief, reach)
-        return sigma, p.valid
-
-    flat = jax.tree_util.tree_map(lambda x: x.reshape((-1,) + x.shape[2:]), obs)
-    sigma, valid = jax.lax.map(one, flat, batch_size=256)
-    ok = (active.reshape(-1) & valid).astype(jnp.float32)
-    return (sigma * ok[:, None]).sum(0), ok.sum()
-
-
-_belief_std_jit = jax.jit(_belief_std, static_argnames=("n_max",))
-
-
-def belief_std_curve(
-    params: Params,
-    config: SimConfig,
-    world: World,
-    trajectories,
-    model: Model,
-    n_max: int = 8,
-    max_trajectories: int | None = 128,
-    seed: int | None = None,
-    index: Sequence[int] | None = None,
-) -> np.ndarray:
-    """Fig. 2's curve: mean over planner updates of ``std_j bel^n_j`` (reachable
-    objects, population std), ``n = 1 .. n_max``, over the first
-    ``max_trajectories`` trajectories (or those in ``index``); float64 [n_max]."""
-    sp, static = sim.settings(config)
-    sp = sp.as_arrays()
-    params = params.as_arrays()
-    n = int(np.asarray(trajectories.env).shape[0])
-    if index is not None:
-        use = np.asarray(index, np.int64)
-    else:
-        use = np.arange(n if max_trajectories is None else min(n, max_trajectories))
-    keys = sim.trajectory_keys(trajectories.seed if seed is None else seed, n)
-    total = np.zeros(n_max)
-    count = 0.0
-    env = np.asarray(trajectories.env)
-    for e in np.unique(env[use]):
-        idx = use[env[use] == e]
-        we = env_world(world, int(e))
-        obs, active = sim.person_observations(sp, we, sim.trajectory_arrays(trajectories, idx, keys), static=static)
-        s, c = _belief_std_jit(params, model, we, obs, active, n_max)
-        total += np.asarray(s, np.float64)
-        count += float(c)
-    return total / max(count, 1.0)
 
 
 def plot_belief_std(curve: np.ndarray, path, n_chosen: int = 4):
@@ -112,7 +48,7 @@ def plot_belief_std(curve: np.ndarray, path, n_chosen: int = 4):
     ax.legend(frameon=False)
     ax.set_title("Fig. 2: how sharp the prediction of the n-th next goal is", fontsize=9)
     fig.tight_layout()
-    fig.savefig(path)
+    save_figure(fig, path)
     plt.close(fig)
     return path
 
@@ -134,10 +70,8 @@ def plot_trajectory(env, trace, approaches: Sequence[str], path, obj_help=None, 
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
-    from jaxplace.interaction import default_help
-
     if obj_help is None:
-        obj_help = default_help()[env.obj_class]
+        obj_help = env.help_flags()
     active = np.asarray(trace.active)
     last = int(np.flatnonzero(active).max()) + 1 if active.any() else len(active)
     n = len(approaches)
@@ -160,7 +94,7 @@ def plot_trajectory(env, trace, approaches: Sequence[str], path, obj_help=None, 
     axes[0][0].legend(loc="lower left", fontsize=6, frameon=True)
     fig.suptitle(title or f"Fig. 4: {env.name}, person (black) and robot paths; cyan squares: h = 1", fontsize=9)
     fig.tight_layout()
-    fig.savefig(path)
+    save_figure(fig, path)
     plt.close(fig)
     return path
 
@@ -176,10 +110,8 @@ def animate_trajectory(
     import matplotlib.pyplot as plt
     from matplotlib.animation import FuncAnimation, PillowWriter
 
-    from jaxplace.interaction import default_help
-
     if obj_help is None:
-        obj_help = default_help()[env.obj_class]
+        obj_help = env.help_flags()
     active = np.asarray(trace.active)
     last = int(np.flatnonzero(active).max()) + 1 if active.any() else len(active)
     stride = max(stride, int(np.ceil(last / max_frames)))
@@ -212,7 +144,15 @@ def animate_trajectory(
         text.set_text(f"t = {times[k]:.1f} s")
         return [p_dot, text, *dots, *trails]
 
+    import tempfile
+    from pathlib import Path
+
+    from jaxplace.formats.files import write_file
+
     anim = FuncAnimation(fig, draw, frames=frames, blit=False)
-    anim.save(str(path), writer=PillowWriter(fps=fps))
+    with tempfile.TemporaryDirectory() as tmp:  # Pillow writes to a path; the result is committed atomically
+        part = Path(tmp) / "animation.gif"
+        anim.save(str(part), writer=PillowWriter(fps=fps))
+        write_file(path, part.read_bytes())
     plt.close(fig)
     return path

@@ -1,4 +1,4 @@
-"""Figures: an environment, and one plan as in the paper's Fig. 3.
+"""Figures of the planner: an environment, and one plan as in the paper's Fig. 3.
 
 matplotlib is imported inside the functions (it is heavy, and the core stays free of
 it); the functions draw on given axes or make a figure, never call ``show`` and work
@@ -10,9 +10,11 @@ from __future__ import annotations
 
 import math
 
+import jax.numpy as jnp
 import numpy as np
 
-from jaxplace.interaction import CLASSES, default_help
+from jaxplace.interaction import CLASSES
+from jaxplace.utility import object_weights
 
 PERSON = "#e7298a"  # pink
 ROBOT = "#1f4e9c"  # blue
@@ -147,11 +149,11 @@ def plot_environment(env, ax=None, *, help=None, title: str | None = None):
         h, w = env.shape
         _, ax = plt.subplots(figsize=(max(4.0, 0.12 * w), max(3.0, 0.12 * h) + 0.6), layout="constrained")
     _draw_map(ax, env)
-    hv = default_help() if help is None else np.asarray(help, bool)
+    flags = env.help_flags(None if help is None else np.asarray(help, bool))
     r = env.resolution
     for j in range(env.num_objects):
         x, y = _centre(env.obj_cell[j], r)
-        helpable = bool(hv[int(env.obj_class[j])])
+        helpable = bool(flags[j])
         ax.plot(x, y, "s", ms=6, mec="black", mfc="black" if helpable else "white", mew=1.0, zorder=5)
     ax.legend(
         handles=[
@@ -170,25 +172,18 @@ def plot_environment(env, ax=None, *, help=None, title: str | None = None):
 
 
 def significant_mask(belief: np.ndarray, reach: np.ndarray) -> np.ndarray:
-    """SPEC 8's significant objects per n: ``bel^n_j > mu_n + sigma_n`` over the
-    reachable objects (all reachable ones if none is). Bool [N, K]."""
-    belief = np.asarray(belief, np.float64)
-    reach = np.asarray(reach, bool)
-    if not reach.any():
-        return np.zeros(belief.shape, bool)
-    b = belief[:, reach]
-    thr = b.mean(axis=1) + b.std(axis=1)
-    sig = reach[None, :] & (belief > thr[:, None])
-    none = ~sig.any(axis=1)
-    sig[none] = reach[None, :].repeat(int(none.sum()), axis=0)
-    return sig
+    """SPEC 8's significant objects per n, by the planner's own rule
+    (``belief.significant``, tie margin included). Bool [N, K]."""
+    from jaxplace.belief import significant
+
+    return np.asarray(significant(jnp.asarray(belief, jnp.float32), jnp.asarray(reach, bool)))
 
 
 def reachable_objects(env, person_cell) -> np.ndarray:
     """Which objects lie in the person's connected component. Bool [K]."""
-    from jaxplace.geodesic import components
+    from jaxplace.grid import components_host
 
-    lab = np.asarray(components(env.free))
+    lab = components_host(env.free)
     p = lab[int(person_cell[0]), int(person_cell[1])]
     return np.array([p >= 0 and lab[int(r), int(c)] == p for r, c in env.obj_cell], bool)
 
@@ -273,12 +268,11 @@ def plot_plan(
         ax_a, ax_b = ax_pair
         cap_a = cap_b = None
     fig = ax_a.figure
-    hv = default_help() if help is None else np.asarray(help, bool)
     k = env.num_objects
     bel = np.asarray(plan.belief, np.float64)[:, :k]
     wn = np.asarray(plan.w, np.float64)
     target = np.asarray(plan.target, np.int64)
-    obj_help = hv[np.asarray(env.obj_class, np.int64)]
+    obj_help = env.help_flags(None if help is None else np.asarray(help, bool))
     sig = significant_mask(bel, reachable_objects(env, person_cell))
     names = _object_labels(env)
     r = env.resolution
@@ -402,7 +396,7 @@ def _utility_panel(ax, cap, env, bel, wn, obj_help, utility, target, umax, perso
         cb.ax.minorticks_off()
         cb.set_label("utility U(X) (log scale)", fontsize=8)
         cb.ax.tick_params(labelsize=7)
-    a = object_weight_np(bel, wn, obj_help)
+    a = np.asarray(object_weights(jnp.asarray(bel, jnp.float32), jnp.asarray(wn, jnp.float32), jnp.asarray(obj_help)))
     anorm = Normalize(0.0, max(float(a.max()), 1e-9))
     blues = plt.get_cmap("Blues")
     for j in range(env.num_objects):
@@ -434,11 +428,3 @@ def _utility_panel(ax, cap, env, bel, wn, obj_help, utility, target, umax, perso
     )
     _caption(ax, cap, handles, text)
     return tx, ty
-
-
-def object_weight_np(belief: np.ndarray, w: np.ndarray, obj_help: np.ndarray) -> np.ndarray:
-    """Each object's weight in ``U``, ``a_j = sum_n c_n bel^n_j h_j`` (host numpy
-    twin of ``utility.object_weights``)."""
-    w = np.asarray(w, np.float64)
-    c = w * np.concatenate([[1.0], np.cumprod(1.0 - w)[:-1]])
-    return (c[:, None] * np.asarray(belief, np.float64)).sum(axis=0) * np.asarray(obj_help, np.float64)

@@ -24,43 +24,36 @@ and object counts are padded together, fields are computed by one vmapped
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
 
 import jax
-import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Bool, Int
 
-from jaxplace.environment import (
-    Environment,
-    parse_cell,
-    parse_class,
-    parse_environment,
-    require,
-    stack_scenes,
-)
 from jaxplace.errors import InputError, Where
+from jaxplace.formats.environment import Environment, parse_cell, parse_class, parse_environment, stack_scenes
+from jaxplace.formats.jsonio import as_dict, check_keys, describe, number, read_json, require
 from jaxplace.interaction import CLASS_INDEX, CLASSES, NUM_CLASSES, check_interaction, default_help, uniform_interaction
+from jaxplace.padding import MAP_BUCKET, OBJECT_BUCKET, batch_size, pad_axis, round_up
 from jaxplace.params import FIELD_NAMES, N_MAX, PARAM_NAMES, FieldConfig, Params
-from jaxplace.planner import Fields, Model, Observation, Plan, Scene, plan, prepare, static_sizes
-
-SCENARIO_KEYS = (
-    "name",
-    "resolution",
-    "map",
-    "map_file",
-    "objects",
-    "human",
-    "robot",
-    "interaction_model",
-    "help",
-    "params",
+from jaxplace.planner import (
+    NOTHING_REACHABLE,
+    PERSON_NOT_SNAPPED,
+    ROBOT_NOT_SNAPPED,
+    Fields,
+    Model,
+    Observation,
+    Plan,
+    Scene,
+    plan,
+    prepare,
+    static_sizes,
 )
-OBJECT_KEYS = ("class", "cell", "name")
+
+#: Keys a scenario adds to the environment format.
+SCENARIO_KEYS = ("human", "robot", "interaction_model", "help", "params")
 HUMAN_KEYS = ("cell", "theta", "speed", "last_object", "last_class")
 ROBOT_KEYS = ("cell",)
 MODEL_KEYS = ("classes", "matrix")
@@ -102,46 +95,14 @@ class Scenario:
 # --------------------------------------------------------------------------- parsing
 
 
-def _check_keys(obj: dict, allowed: tuple[str, ...], where: Where) -> None:
-    for key in obj:
-        if key not in allowed:
-            raise where.at(str(key)).error(f"unknown key (allowed: {', '.join(allowed)})")
-
-
-def _dict(x, where: Where) -> dict:
-    if not isinstance(x, dict):
-        raise where.error(f"must be a JSON object, got {json.dumps(x)[:60]}")
-    return x
-
-
-def _finite(x, where: Where) -> float:
-    if isinstance(x, bool) or not isinstance(x, (int, float)):
-        raise where.error(f"must be a number, got {json.dumps(x)[:60]}")
-    x = float(x)
-    if not math.isfinite(x):
-        raise where.error(f"must be a finite number, got {x}")
-    return x
-
-
 def _bounded(x, where: Where, low: float, inclusive: bool, high: float | None) -> float:
-    v = _finite(x, where)
-    if v < low or (v == low and not inclusive):
-        raise where.error(f"must be {'>=' if inclusive else '>'} {low:g}, got {v:g}")
-    if high is not None and v > high:
-        raise where.error(f"must be <= {high:g}, got {v:g}")
-    return v
-
-
-def _integer(x, where: Where) -> int:
-    if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) or x != int(x):
-        raise where.error(f"must be an integer, got {json.dumps(x)[:60]}")
-    return int(x)
+    return number(x, where, low=low, low_open=not inclusive, high=high)
 
 
 def parse_interaction_model(obj, where: Where) -> np.ndarray:
     """``{"classes": [...], "matrix": [[...]]}`` -> ``I`` in ``CLASSES`` order (float64)."""
-    obj = _dict(obj, where)
-    _check_keys(obj, MODEL_KEYS, where)
+    obj = as_dict(obj, where)
+    check_keys(obj, MODEL_KEYS, where)
     wc = where.at("classes")
     names = require(obj, "classes", where)
     if not isinstance(names, list):
@@ -158,13 +119,13 @@ def parse_interaction_model(obj, where: Where) -> np.ndarray:
     wm = where.at("matrix")
     rows = require(obj, "matrix", where)
     if not isinstance(rows, list) or len(rows) != NUM_CLASSES:
-        got = f"{len(rows)} rows" if isinstance(rows, list) else json.dumps(rows)[:60]
+        got = f"{len(rows)} rows" if isinstance(rows, list) else describe(rows)
         raise wm.error(f"must be {NUM_CLASSES}x{NUM_CLASSES} (a list of {NUM_CLASSES} rows), got {got}")
     m = np.zeros((NUM_CLASSES, NUM_CLASSES), np.float64)
     for i, row in enumerate(rows):
         wr = wm.at(i)
         if not isinstance(row, list) or len(row) != NUM_CLASSES:
-            got = f"{len(row)} entries" if isinstance(row, list) else json.dumps(row)[:60]
+            got = f"{len(row)} entries" if isinstance(row, list) else describe(row)
             raise wr.error(f"must be {NUM_CLASSES}x{NUM_CLASSES}: row {i} must have {NUM_CLASSES} numbers, got {got}")
         for j, v in enumerate(row):
             m[i, j] = _bounded(v, wr.at(j), 0.0, True, None)
@@ -181,31 +142,29 @@ def parse_interaction_model(obj, where: Where) -> np.ndarray:
 
 def parse_help(obj, where: Where) -> np.ndarray:
     """``{"class": bool}`` overrides on top of the default ``h``."""
-    obj = _dict(obj, where)
+    obj = as_dict(obj, where)
     h = default_help()
     for name, flag in obj.items():
         wi = where.at(str(name))
         if name not in CLASS_INDEX:
             raise wi.error(f"unknown class {name!r} (known: {', '.join(CLASSES)})")
         if not isinstance(flag, bool):
-            raise wi.error(f"must be true or false, got {json.dumps(flag)[:60]}")
+            raise wi.error(f"must be true or false, got {describe(flag)}")
         h[CLASS_INDEX[name]] = flag
     return h
 
 
 def parse_params(obj, where: Where) -> tuple[Params, FieldConfig, int]:
     """Overrides of ``Params`` and ``FieldConfig`` fields, and ``n_max``."""
-    obj = _dict(obj, where)
+    obj = as_dict(obj, where)
     allowed = PARAM_NAMES + FIELD_NAMES + ("n_max",)
-    _check_keys(obj, allowed, where)
+    check_keys(obj, allowed, where)
     p, c = Params()._asdict(), FieldConfig()._asdict()
     n_max = N_MAX
     for key, value in obj.items():
         wk = where.at(key)
         if key == "n_max":
-            n_max = _integer(value, wk)
-            if n_max < 1:
-                raise wk.error(f"must be >= 1, got {n_max}")
+            n_max = number(value, wk, integer=True, low=1)
         elif key == "eps_d" and value is None:
             c[key] = None
         else:
@@ -216,29 +175,21 @@ def parse_params(obj, where: Where) -> tuple[Params, FieldConfig, int]:
 
 def parse_scenario(obj, where: Where, base_dir: Path | None = None) -> Scenario:
     """One scenario from its JSON object (see module doc). Raises ``InputError``."""
-    obj = _dict(obj, where)
-    _check_keys(obj, SCENARIO_KEYS, where)
-    if "map" in obj and "map_file" in obj:
-        raise where.at("map_file").error("give either 'map' or 'map_file', not both")
-    objects = obj.get("objects")
-    if isinstance(objects, list):
-        for i, o in enumerate(objects):
-            if isinstance(o, dict):
-                _check_keys(o, OBJECT_KEYS, where.at("objects").at(i))
-    env = parse_environment(obj, where, base_dir, name=f"scenario {where.scenario}")
+    obj = as_dict(obj, where)
+    env = parse_environment(obj, where, base_dir, name=f"scenario {where.scenario}", extra_keys=SCENARIO_KEYS)
 
     wh = where.at("human")
-    human = _dict(require(obj, "human", where), wh)
-    _check_keys(human, HUMAN_KEYS, wh)
+    human = as_dict(require(obj, "human", where), wh)
+    check_keys(human, HUMAN_KEYS, wh)
     cell = parse_cell(require(human, "cell", wh), wh.at("cell"), env.shape)
-    theta = _finite(require(human, "theta", wh), wh.at("theta"))
+    theta = number(require(human, "theta", wh), wh.at("theta"))
     speed = _bounded(require(human, "speed", wh), wh.at("speed"), 0.0, True, None)
     last_object = last_class = -1
     if human.get("last_object") is not None and human.get("last_class") is not None:
         raise wh.at("last_class").error("give either 'last_object' or 'last_class', not both")
     if human.get("last_object") is not None:
         wo = wh.at("last_object")
-        last_object = _integer(human["last_object"], wo)
+        last_object = number(human["last_object"], wo, integer=True)
         if not 0 <= last_object < env.num_objects:
             raise wo.error(f"object index {last_object} out of range (the scenario has {env.num_objects} objects)")
     if human.get("last_class") is not None:
@@ -247,8 +198,8 @@ def parse_scenario(obj, where: Where, base_dir: Path | None = None) -> Scenario:
     robot_cell = None
     if obj.get("robot") is not None:
         wr = where.at("robot")
-        robot = _dict(obj["robot"], wr)
-        _check_keys(robot, ROBOT_KEYS, wr)
+        robot = as_dict(obj["robot"], wr)
+        check_keys(robot, ROBOT_KEYS, wr)
         robot_cell = parse_cell(require(robot, "cell", wr), wr.at("cell"), env.shape)
 
     interaction = uniform_interaction()
@@ -280,7 +231,7 @@ def parse_scenarios(obj, file: str | None = None, base_dir: Path | None = None) 
     if not isinstance(obj, dict):
         raise top.error('must be a scenario object or {"scenarios": [...]}')
     if "scenarios" in obj:
-        _check_keys(obj, ("scenarios",), top)
+        check_keys(obj, ("scenarios",), top)
         items = obj["scenarios"]
         if not isinstance(items, list) or not items:
             raise top.at("scenarios").error("must be a non-empty list of scenario objects")
@@ -289,29 +240,10 @@ def parse_scenarios(obj, file: str | None = None, base_dir: Path | None = None) 
     return [parse_scenario(s, Where(file=file, scenario=i), base_dir) for i, s in enumerate(items)]
 
 
-def read_scenario_json(path: Path) -> object:
-    """A scenario file's JSON. Unlike ``environment.read_json``, the literals ``NaN``
-    and ``Infinity`` (and overflowing numbers such as ``1e999``) are read as
-    non-finite floats, so that the field check that rejects them can name the
-    scenario and the field."""
-    try:
-        text = Path(path).read_text()
-    except OSError as e:
-        raise InputError(f"cannot read: {e.strerror}", file=str(path)) from None
-    except UnicodeDecodeError:
-        raise InputError("not a UTF-8 text file", file=str(path)) from None
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError as e:
-        raise InputError(f"invalid JSON at line {e.lineno} column {e.colno}: {e.msg}", file=str(path)) from None
-    except RecursionError:
-        raise InputError("JSON nested too deeply", file=str(path)) from None
-
-
 def load_scenarios(path) -> list[Scenario]:
     """Parse a scenario file; ``map_file`` paths are relative to it."""
     path = Path(path)
-    return parse_scenarios(read_scenario_json(path), str(path), path.parent)
+    return parse_scenarios(read_json(path), str(path), path.parent)
 
 
 # --------------------------------------------------------------------------- batching
@@ -361,70 +293,38 @@ def prepare_batch(scene: Scene, config: FieldConfig, *, max_steps: int, snap_cel
     return jax.vmap(lambda s, c: prepare(s, c, max_steps=max_steps, snap_cells=snap_cells))(scene, config)
 
 
-def _diagnose(scene: Scene, fields: Fields, obs: Observation) -> Bool[Array, "3"]:
-    """(person snaps, robot snaps or is absent, an object is reachable) for one scenario."""
-    h, w = fields.snap.shape
-
-    def snapped(cell: Int[Array, "2"]) -> Int[Array, ""]:
-        return fields.snap[jnp.clip(cell[0], 0, h - 1), jnp.clip(cell[1], 0, w - 1)]
-
-    p = snapped(obs.cell)
-    person_ok = p >= 0
-    pc = jnp.maximum(p, 0)
-    reach = scene.obj_valid & jnp.isfinite(fields.dist[:, pc // w, pc % w])
-    robot_ok = (obs.robot_cell[0] < 0) | (snapped(obs.robot_cell) >= 0)
-    return jnp.stack([person_ok, robot_ok, person_ok & reach.any()])
-
-
 @partial(jax.jit, static_argnames=("n_max",))
-def _plan_group(
-    params: Params, scene: Scene, fields: Fields, model: Model, obs: Observation, *, n_max: int
-) -> tuple[Plan, Array]:
+def _plan_group(params: Params, scene: Scene, fields: Fields, model: Model, obs: Observation, *, n_max: int) -> Plan:
     # = planner.plan_batch; vmapped here over the five pytrees only, so the call does
     # not depend on plan's optional trailing arguments.
-    plans = jax.vmap(partial(plan, n_max=n_max))(params, scene, fields, model, obs)
-    return plans, jax.vmap(_diagnose)(scene, fields, obs)
+    return jax.vmap(partial(plan, n_max=n_max))(params, scene, fields, model, obs)
 
 
-def _reason(s: Scenario, diag: np.ndarray) -> str:
-    person_ok, robot_ok, reachable = (bool(x) for x in diag)
+def _reason(s: Scenario, status: int) -> str:
     r, c = s.person_cell
-    if not person_ok:
+    if status == PERSON_NOT_SNAPPED:
         return f"person cell [{r}, {c}] is blocked and no free cell lies within snap_radius {s.config.snap_radius:g} m"
-    if not robot_ok:
+    if status == ROBOT_NOT_SNAPPED:
         rr, rc = s.robot_cell
         return f"robot cell [{rr}, {rc}] is blocked and no free cell lies within snap_radius {s.config.snap_radius:g} m"
-    if not reachable:
+    if status == NOTHING_REACHABLE:
         return "no object is reachable from the person's cell"
     return "invalid observation"
 
 
-#: Padded sizes are rounded up (map sides to a multiple of 8 cells, object counts to a
-#: multiple of 4, batches to a power of two up to 16, then to a multiple of 16), so
-#: that repeated calls with similar inputs reuse one compilation. Padding is blocked
-#: cells, invalid objects and repeated scenarios: it changes no result.
-MAP_BUCKET, OBJECT_BUCKET, BATCH_BUCKET = 8, 4, 16
-
-
-def _round_up(n: int, m: int) -> int:
-    return -(-n // m) * m
-
-
-def _batch_size(n: int) -> int:
-    return 1 << (n - 1).bit_length() if n <= BATCH_BUCKET else _round_up(n, BATCH_BUCKET)
-
-
 def _pad_scene(scene: Scene) -> Scene:
-    """A stacked host ``Scene`` padded to bucketed map and object sizes."""
+    """A stacked host ``Scene`` padded to bucketed map and object sizes (blocked
+    cells, invalid objects: no result changes)."""
     _, h, w = scene.free.shape
     k = scene.obj_class.shape[1]
-    dh, dw, dk = _round_up(h, MAP_BUCKET) - h, _round_up(w, MAP_BUCKET) - w, _round_up(k, OBJECT_BUCKET) - k
+    hh, ww, kk = round_up(h, MAP_BUCKET), round_up(w, MAP_BUCKET), round_up(k, OBJECT_BUCKET)
     return Scene(
-        np.pad(scene.free, ((0, 0), (0, dh), (0, dw))),
+        pad_axis(pad_axis(scene.free, 1, hh, False), 2, ww, False),
         scene.resolution,
-        np.pad(scene.obj_cell, ((0, 0), (0, dk), (0, 0))),
-        np.pad(scene.obj_class, ((0, 0), (0, dk))),
-        np.pad(scene.obj_valid, ((0, 0), (0, dk))),
+        pad_axis(scene.obj_cell, 1, kk, 0),
+        pad_axis(scene.obj_class, 1, kk, 0),
+        pad_axis(scene.obj_valid, 1, kk, False),
+        pad_axis(scene.obj_help, 1, kk, -1),
     )
 
 
@@ -442,7 +342,7 @@ def plan_scenarios(scenarios: list[Scenario]) -> list[dict]:
     """
     if not scenarios:
         return []
-    padded = list(scenarios) + [scenarios[0]] * (_batch_size(len(scenarios)) - len(scenarios))
+    padded = list(scenarios) + [scenarios[0]] * (batch_size(len(scenarios)) - len(scenarios))
     scene = _pad_scene(stack_scenes([s.env for s in padded]))
     fields = prepare_batch(scene, _stack_config(padded), **_static_bounds(scenarios))
     batch = (_stack_params(padded), scene, fields, _stack_model(padded), _stack_observation(padded))
@@ -455,15 +355,15 @@ def plan_scenarios(scenarios: list[Scenario]) -> list[dict]:
         if len(groups) == 1:
             args = batch
         else:
-            rows = np.concatenate([idx, np.full(_batch_size(idx.size) - idx.size, idx[0])])
+            rows = np.concatenate([idx, np.full(batch_size(idx.size) - idx.size, idx[0])])
             args = jax.tree.map(partial(_take, rows=rows), batch)
-        plans, diag = jax.device_get(_plan_group(*args, n_max=n_max))
+        plans = jax.device_get(_plan_group(*args, n_max=n_max))
         for row, i in enumerate(idx.tolist()):
-            results[i] = _result(scenarios[i], plans, diag, row)
+            results[i] = _result(scenarios[i], plans, row)
     return results
 
 
-def _result(s: Scenario, plans: Plan, diag: np.ndarray, row: int) -> dict:
+def _result(s: Scenario, plans: Plan, row: int) -> dict:
     if not bool(plans.valid[row]):
         return {
             "valid": False,
@@ -471,7 +371,7 @@ def _result(s: Scenario, plans: Plan, diag: np.ndarray, row: int) -> dict:
             "w": None,
             "target": None,
             "utility_max": None,
-            "reason": _reason(s, diag[row]),
+            "reason": _reason(s, int(plans.status[row])),
         }
     k = s.env.num_objects
     return {

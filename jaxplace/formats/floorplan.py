@@ -1,4 +1,4 @@
-"""Floor-plan image + sensor table -> a jaxplace environment (issue 4).
+"""Floor-plan image + sensor table -> a jaxplace environment.
 
 Everything plan-specific is data; this module is the same for every plan:
 
@@ -29,8 +29,6 @@ Everything plan-specific is data; this module is the same for every plan:
 
 from __future__ import annotations
 
-import csv
-import io
 import math
 from pathlib import Path
 from typing import NamedTuple
@@ -38,8 +36,10 @@ from typing import NamedTuple
 import numpy as np
 from scipy import ndimage
 
-from jaxplace.environment import Environment
+from jaxplace import grid
 from jaxplace.errors import InputError
+from jaxplace.formats.environment import Environment
+from jaxplace.formats.tables import read_rows
 from jaxplace.interaction import CLASS_INDEX, CLASSES
 
 
@@ -70,26 +70,6 @@ class Conversion(NamedTuple):
 # --------------------------------------------------------------------------- tables
 
 
-def _rows(path: Path) -> list[tuple[int, dict]]:
-    """CSV rows as dicts with their 1-based line numbers; ``#`` lines are comments."""
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except OSError as e:
-        raise InputError(f"cannot read: {e.strerror}", file=str(path)) from None
-    lines = [(i + 1, ln) for i, ln in enumerate(text.splitlines()) if ln.strip() and not ln.lstrip().startswith("#")]
-    if not lines:
-        raise InputError("no header line", file=str(path))
-    reader = csv.reader(io.StringIO("\n".join(ln for _, ln in lines)))
-    rows = list(reader)
-    header = [h.strip() for h in rows[0]]
-    out = []
-    for (lineno, _), row in zip(lines[1:], rows[1:]):
-        if len(row) > len(header):
-            raise InputError(f"line {lineno}: {len(row)} fields, header has {len(header)}", file=str(path))
-        out.append((lineno, {h: (row[i].strip() if i < len(row) else "") for i, h in enumerate(header)}))
-    return out
-
-
 def _need(row: dict, key: str, lineno: int, path: Path) -> str:
     if row.get(key, "") == "":
         raise InputError(f"line {lineno}: missing {key!r}", file=str(path))
@@ -101,7 +81,7 @@ def read_sensor_table(sensors_px_csv, class_map_csv) -> list[Sensor]:
     same sensors; a class must be one of the 17 or empty)."""
     px_path, map_path = Path(sensors_px_csv), Path(class_map_csv)
     classes = {}
-    for lineno, row in _rows(map_path):
+    for lineno, row in read_rows(map_path):
         sid = _need(row, "sensor_id", lineno, map_path)
         cls = row.get("class", "")
         if cls and cls not in CLASS_INDEX:
@@ -110,7 +90,7 @@ def read_sensor_table(sensors_px_csv, class_map_csv) -> list[Sensor]:
             raise InputError(f"line {lineno}: sensor {sid} listed twice", file=str(map_path))
         classes[sid] = (row.get("room", ""), row.get("object", ""), cls, row.get("reason", ""))
     out, seen = [], set()
-    for lineno, row in _rows(px_path):
+    for lineno, row in read_rows(px_path):
         sid = _need(row, "sensor_id", lineno, px_path)
         try:
             x, y = float(_need(row, "x", lineno, px_path)), float(_need(row, "y", lineno, px_path))
@@ -192,16 +172,14 @@ def resample(walls: np.ndarray, px_per_cell: float, min_wall_pixels: int = 3) ->
 
 
 def home_region(free: np.ndarray) -> np.ndarray:
-    """Free cells of the home: outside (4-connected to the border) removed, then the
-    largest remaining 4-connected region kept. Bool [h, w]."""
-    labels, n = ndimage.label(free)
-    border = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
-    inside = free & ~np.isin(labels, border[border > 0])
-    labels, n = ndimage.label(inside)
-    if n == 0:
+    """Free cells of the home: outside (connected to the border) removed, then the
+    largest remaining component kept (``grid`` components). Bool [h, w]."""
+    lab = grid.components_host(free)
+    border = np.unique(np.concatenate([lab[0], lab[-1], lab[:, 0], lab[:, -1]]))
+    inside = free & ~np.isin(lab, border[border >= 0])
+    if not inside.any():
         raise InputError("the plan has no enclosed free space (are the outer walls closed?)")
-    sizes = ndimage.sum(inside, labels, index=np.arange(1, n + 1))
-    return labels == (int(np.argmax(sizes)) + 1)
+    return grid.largest_component(inside)
 
 
 def nearest_free(free: np.ndarray, points_cells: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -1,4 +1,4 @@
-"""MIT PlaceLab subject 1: real object-use sequences (issue 4).
+"""MIT PlaceLab subject 1: real object-use sequences.
 
 Data (E. Munguia Tapia, Pervasive 2004): ``activities_data.csv`` holds blocks of five
 lines per labelled activity instance::
@@ -20,10 +20,13 @@ line number.
   consecutive repeats of a class merged.
 - Week split: week 1 = instances dated within 7 days of the first date (3/27-4/2/2003),
   week 2 = the rest (4/3-4/11/2003). ``I`` is learned on week 1 only.
-- ``interaction_model(name)``: ``"mitlab1"`` (week 1 of subject 1) or ``"generated"``
-  (``people.training_sequences(0)``), both with ``learn_interaction`` (alpha = 1).
-- ``real_trajectories(env, config, seed)``: week-2 instances replayed on ``mitlab1``
-  (see its doc).
+- ``interaction_model()``: ``I`` learned from week 1 with ``learn_interaction``.
+- ``training_sequences()``: week 1's class sequences of at least 2 classes, the
+  training data of the real-home evaluation.
+- ``recorded_trajectories(env, dwell_min, dwell_max)``: week 2's instances as
+  recorded trajectories (``formats.trajectories.Recorded``) on ``mitlab1`` (objects
+  through the environment's ``sensor_ids``), replayed by ``sim.sampling.replay`` like
+  any user's recorded data.
 """
 
 from __future__ import annotations
@@ -39,11 +42,10 @@ import numpy as np
 from jaxplace.errors import InputError
 from jaxplace.interaction import CLASSES, learn_interaction
 
-DATA_DIR = Path(__file__).resolve().parent / "envs" / "data" / "mitlab"
+DATA_DIR = Path(__file__).resolve().parents[1] / "envs" / "data" / "mitlab"
 #: The subject-1 CSV files ship with the package (see subject1/SOURCE.md there).
 DEFAULT_DATA = DATA_DIR
 ACTIVITIES_FILE = "subject1/activities_data.csv"
-MODELS = ("mitlab1", "generated")
 _TIME = re.compile(r"^(\d{1,2}):(\d{1,2}):(\d{1,2})$")
 
 
@@ -157,10 +159,10 @@ def split_weeks(instances: list[Instance]) -> tuple[list[Instance], list[Instanc
 @cache
 def class_map(path: str | None = None) -> dict[str, str]:
     """sensor id -> class name ("" = dropped), from ``class_map.csv``."""
-    from jaxplace.floorplan import _rows
+    from jaxplace.formats.tables import read_rows
 
     p = Path(path) if path else DATA_DIR / "class_map.csv"
-    return {row["sensor_id"]: row.get("class", "") for _, row in _rows(p)}
+    return {row["sensor_id"]: row.get("class", "") for _, row in read_rows(p)}
 
 
 def class_sequence(inst: Instance, cmap: dict[str, str]) -> list[str]:
@@ -188,16 +190,10 @@ def instances(data=None) -> list[Instance]:
     return list(_instances(str(data or DEFAULT_DATA)))
 
 
-def interaction_model(name: str, data=None, alpha: float = 1.0) -> np.ndarray:
-    """``I`` [17, 17] by name: ``"mitlab1"`` (subject 1, week 1) or ``"generated"``."""
-    if name == "mitlab1":
-        week1, _ = split_weeks(instances(data))
-        return learn_interaction(class_sequences(week1), alpha)
-    if name == "generated":
-        from jaxplace.sim.people import training_sequences
-
-        return learn_interaction(training_sequences(0), alpha)
-    raise InputError(f"unknown interaction model {name!r} (available: {', '.join(MODELS)})")
+def interaction_model(data=None, alpha: float = 1.0) -> np.ndarray:
+    """``I`` [17, 17] learned from subject 1's first week (``learn_interaction``)."""
+    week1, _ = split_weeks(instances(data))
+    return learn_interaction(class_sequences(week1), alpha)
 
 
 def compare_interaction(a: np.ndarray, b: np.ndarray, top: int = 5) -> dict:
@@ -218,15 +214,24 @@ def compare_interaction(a: np.ndarray, b: np.ndarray, top: int = 5) -> dict:
     }
 
 
+def training_sequences(data=None) -> list[list[str]]:
+    """Week 1's class sequences with at least 2 classes (the real home's training data)."""
+    week1, _ = split_weeks(instances(data))
+    return [seq for seq in class_sequences(week1) if len(seq) >= 2]
+
+
 # --------------------------------------------------------------------------- replay
 
 
-def _env_sensor_ids(env) -> list[str]:
-    from jaxplace.envs import read_data_json
-
-    ids = read_data_json(f"{env.name}.json").get("sensor_ids")
+def sensor_ids(env) -> list[str]:
+    """The sensor of each object of a converted plan (its ``sensor_ids`` metadata)."""
+    ids = env.metadata.get("sensor_ids")
     if not isinstance(ids, list) or len(ids) != env.num_objects:
-        raise InputError(f"environment {env.name!r} has no 'sensor_ids' per object (not a converted plan)")
+        raise InputError(
+            "has no 'sensor_ids' per object (not a plan converted from the PlaceLab data)",
+            file=f"environment {env.name!r}",
+            field="sensor_ids",
+        )
     return [str(x) for x in ids]
 
 
@@ -235,7 +240,9 @@ class Replay(NamedTuple):
     dwell: list[float]
 
 
-def replay_objects(inst: Instance, sensor_to_object: dict[str, int], cells: np.ndarray, config) -> Replay:
+def replay_objects(
+    inst: Instance, sensor_to_object: dict[str, int], cells: np.ndarray, dwell_min: float, dwell_max: float
+) -> Replay:
     """The instance's object chain: mapped sensors in activation order, consecutive uses
     of the same cell merged (dwell from the first activation to the last deactivation),
     dwell = deactivation - activation clipped to ``[dwell_min, dwell_max]``."""
@@ -250,65 +257,54 @@ def replay_objects(inst: Instance, sensor_to_object: dict[str, int], cells: np.n
             continue
         objs.append(o)
         span.append([a, e])
-    dwell = [float(np.clip(e - a, config.dwell_min, config.dwell_max)) for a, e in span]
+    dwell = [float(np.clip(e - a, dwell_min, dwell_max)) for a, e in span]
     return Replay(objs, dwell)
 
 
-def real_trajectories(env, config=None, seed: int = 0, data=None, env_index: int = 0, week: int = 2):
-    """Subject 1's week-``week`` instances as ``people.Trajectories`` on ``env``
-    (``mitlab1``): objects from activation order (``replay_objects``), walking speed
-    per leg sampled as ``people.sample_speed``, no detours, robot start a uniform free
-    cell of the home; instances with fewer than 2 mapped objects are dropped, longer
-    ones cut to ``max_objects`` and to the horizon ``max_time - time_margin`` (as
-    ``people.make_trajectories``). Seeded by ``people.rng_for(seed, "test")``."""
-    from jaxplace.sim.config import SimConfig
-    from jaxplace.sim.people import (
-        Trajectories,
-        _main_component,
-        rng_for,
-        sample_speed,
-        source_fields,
-        trajectory_buffers,
-    )
+#: The dwell clip of the replay, s: the simulation's sampled dwell range.
+DWELL_CLIP = (5.0, 60.0)
 
-    config = config or SimConfig()
-    ids = _env_sensor_ids(env)
-    s2o = {s: i for i, s in enumerate(ids)}
+
+def recorded_trajectories(
+    env,
+    dwell_min: float = DWELL_CLIP[0],
+    dwell_max: float = DWELL_CLIP[1],
+    data=None,
+    env_index: int = 0,
+    week: int = 2,
+):
+    """Subject 1's week-``week`` instances as recorded trajectories
+    (``formats.trajectories.Recorded``) on ``env`` (``mitlab1``), in file order
+    (``replay_objects``, dwells clipped to ``[dwell_min, dwell_max]``: activation
+    spans of reed switches, from a 2 s cabinet opening to a door left open); instances
+    with fewer than 2 mapped objects are dropped."""
+    from jaxplace.formats.trajectories import Recorded
+
+    s2o = {s: i for i, s in enumerate(sensor_ids(env))}
     chosen = split_weeks(instances(data))[week - 1]
-    reps = [r for r in (replay_objects(i, s2o, env.obj_cell, config) for i in chosen) if len(r.objects) >= 2]
-    fields = source_fields(env, np.zeros((0, 2), np.int32))
-    d = fields[:, env.obj_cell[:, 0], env.obj_cell[:, 1]]
-    comp = np.argwhere(_main_component(env))
-    rng = rng_for(seed, "test")
-    n, big_l = len(reps), config.max_objects
-    out = trajectory_buffers(n, big_l, env_index)
-    budget = config.max_time - config.time_margin
-    for i, r in enumerate(reps):
-        objs, dwell = r.objects[:big_l], r.dwell[:big_l]
-        speed = sample_speed(rng, config, len(objs))
-        speed[0] = 0.0
-        total, keep = dwell[0], 1
-        for l_ in range(1, len(objs)):
-            total += float(d[objs[l_ - 1], objs[l_]]) / float(speed[l_]) + dwell[l_]
-            if total > budget and keep >= 2:
-                break
-            keep += 1
-        out["objects"][i, :keep] = objs[:keep]
-        out["dwell"][i, :keep] = dwell[:keep]
-        out["speed"][i, :keep] = speed[:keep]
-        out["robot_start"][i] = comp[rng.integers(len(comp))]
-    return Trajectories(**out, seed=int(seed))
+    out = []
+    for inst in chosen:
+        r = replay_objects(inst, s2o, env.obj_cell, dwell_min, dwell_max)
+        if len(r.objects) >= 2:
+            out.append(
+                Recorded(env_index, tuple(r.objects), tuple(r.dwell), f"{inst.date.isoformat()}T{_clock(inst.start)}")
+            )
+    return out
+
+
+def _clock(seconds: float) -> str:
+    s = int(seconds) % 86400
+    return f"{s // 3600:02d}:{s % 3600 // 60:02d}:{s % 60:02d}"
 
 
 def replay_report(data=None) -> dict:
     """Counts for the report: instances per week, kept / dropped (< 2 objects)."""
     from jaxplace.envs import load_builtin
-    from jaxplace.sim.config import SimConfig
 
     env = load_builtin("mitlab1")
-    s2o = {s: i for i, s in enumerate(_env_sensor_ids(env))}
+    s2o = {s: i for i, s in enumerate(sensor_ids(env))}
     w1, w2 = split_weeks(instances(data))
-    reps = [replay_objects(i, s2o, env.obj_cell, SimConfig()) for i in w2]
+    reps = [replay_objects(i, s2o, env.obj_cell, *DWELL_CLIP) for i in w2]
     lens = np.array([len(r.objects) for r in reps])
     seqs = class_sequences(w1)
     return {
@@ -319,15 +315,15 @@ def replay_report(data=None) -> dict:
         "week2_dates": f"{min(i.date for i in w2)}..{max(i.date for i in w2)}",
         "week2_kept": int((lens >= 2).sum()),
         "week2_dropped_fewer_than_2_objects": int((lens < 2).sum()),
-        "week2_longer_than_max_objects": int((lens > SimConfig().max_objects).sum()),
+        "week2_longer_than_12_objects": int((lens > 12).sum()),
         "week2_objects_mean": round(float(lens[lens >= 2].mean()), 2),
     }
 
 
 __all__ = [
     "DATA_DIR",
+    "DWELL_CLIP",
     "DEFAULT_DATA",
-    "MODELS",
     "Instance",
     "class_map",
     "class_sequence",
@@ -337,8 +333,10 @@ __all__ = [
     "interaction_model",
     "parse_activities",
     "parse_activities_text",
-    "real_trajectories",
+    "recorded_trajectories",
     "replay_objects",
     "replay_report",
+    "sensor_ids",
     "split_weeks",
+    "training_sequences",
 ]

@@ -1,0 +1,1 @@
+"""Datasets shipped with jaxplace: ``mitlab`` (MIT PlaceLab subject 1)."""

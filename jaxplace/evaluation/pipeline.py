@@ -1,0 +1,312 @@
+"""The evaluation pipeline: environments, training data and settings in, Table I's
+metrics per trajectory and approach out, nothing written (``evaluate``).
+
+Stages, one per line of ``evaluate``: check the environments -> training sequences
+and the interaction model ``I`` -> the world's tables -> the Q-learning baseline's
+goal values -> test trajectories (sampled, or recorded and replayed) -> the closed
+loop -> summaries and the record of every setting and seed.
+
+Defaults reproduce the paper's protocol (IV-A): the 8 built-in homes, ``I`` learned
+from 128 training sequences of the routine model, 540 test trajectories, the six
+approaches of SPEC 11, the settings of ``jaxplace.sim.settings``.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from typing import NamedTuple
+
+import numpy as np
+
+from jaxplace.errors import InputError
+from jaxplace.evaluation import inputs
+from jaxplace.evaluation.report import PAPER_TABLE1, summarise
+from jaxplace.sim.dynamics import KINEMATIC, Dynamics
+from jaxplace.sim.settings import Protocol
+
+DEFAULT_TRAJECTORIES = 540
+#: Named sources of training sequences (``--interaction``).
+INTERACTIONS = ("generated", "mitlab1")
+
+
+class Evaluation(NamedTuple):
+    """Everything one evaluation computed (``evaluate``)."""
+
+    summary: dict  # per approach and metric: mean, std, n, t, p
+    result: object  # sim.loop.Result, numpy, metrics [N, A]
+    trajectories: object  # sim.sampling.Trajectories
+    record: dict  # every setting and seed (table1.json)
+    env_names: list
+    envs: list  # formats.environment.Environment
+    world: object  # sim.world.World
+    model: object  # planner.Model (I learned from the training sequences)
+    protocol: Protocol
+    approaches: tuple
+
+
+def training_data(source: str | None, seed: int) -> tuple[list[list[str]], str]:
+    """Class sequences by name (``INTERACTIONS``) and a description of them."""
+    if source == "mitlab1":
+        from jaxplace.datasets import mitlab
+
+        return mitlab.training_sequences(), "MIT PlaceLab subject 1, first week (datasets.mitlab)"
+    if source == "generated":
+        from jaxplace.sim.routines import training_sequences
+
+        return training_sequences(seed), f"routines.training_sequences({seed}) (stream 'training')"
+    raise InputError(f"unknown interaction model {source!r} (known: {', '.join(INTERACTIONS)})", field="--interaction")
+
+
+class Setup(NamedTuple):
+    """Everything an evaluation needs before the closed loop runs (``setup``)."""
+
+    envs: list  # formats.environment.Environment, checked
+    labels: list  # where each environment came from
+    protocol: Protocol
+    world: object  # sim.world.World, with the Q-learning goal values
+    tables: list  # sim.world.HostTables per environment
+    training: list  # class sequences I and the Q-learning baseline learn from
+    training_source: str
+    interaction_source: str  # "generated", "mitlab1", "given" (a matrix) or "sequences"
+    interaction: np.ndarray  # I, float64 [17, 17]
+    model: object  # planner.Model
+    trajectories: object  # sim.sampling.Trajectories
+    trajectory_source: str
+    timing_s: dict
+
+
+def setup(
+    envs=None,
+    trajectories: int | str = DEFAULT_TRAJECTORIES,
+    seed: int = 0,
+    *,
+    protocol: Protocol | None = None,
+    training: str | Sequence[Sequence[str]] | None = None,
+    interaction: np.ndarray | None = None,
+) -> Setup:
+    """The stages of an evaluation before the closed loop (arguments as ``evaluate``):
+    checked environments, training sequences and ``I``, the world's tables, the
+    Q-learning baseline's goal values, the test trajectories."""
+    import jax
+
+    from jaxplace.interaction import learn_interaction
+    from jaxplace.planner import make_model
+    from jaxplace.sim import qlearning
+    from jaxplace.sim.world import build_world, host_tables, with_goal_values
+
+    t0 = time.perf_counter()
+    env_list, labels = inputs.environments(envs)
+    protocol = inputs.protocol(None, env_list) if protocol is None else protocol
+    real = trajectories == "real"
+    if real and len(env_list) != 1:
+        raise InputError(
+            "--trajectories real replays subject 1 on one environment: give --envs mitlab1", field="--envs"
+        )
+    if training is None or isinstance(training, str):
+        source = training or ("mitlab1" if real else "generated")
+        training_seqs, training_source = training_data(source, seed)
+    else:
+        source, training_seqs, training_source = "sequences", [list(s) for s in training], "given by the caller"
+    if interaction is None:
+        i_matrix = learn_interaction(training_seqs)
+    else:
+        source, i_matrix = "given", inputs.interaction_matrix(interaction)
+    model = make_model(i_matrix)
+    t_setup = time.perf_counter()
+    world, _ = build_world(env_list, field_config=protocol.fields)
+    tables = [host_tables(world, e) for e in range(len(env_list))]
+    jax.block_until_ready(world)
+    t_world = time.perf_counter()
+    try:
+        qms = qlearning.learn_all(env_list, world, training_seqs, seed, protocol.sampling)
+    except ValueError as e:
+        raise _as_input_error(e, env_list, labels) from None
+    world = with_goal_values(world, [q.values for q in qms], [q.log_prior for q in qms])
+    t_q = time.perf_counter()
+    try:
+        trajs, trajectory_source = _trajectories(trajectories, env_list, tables, seed, protocol)
+    except ValueError as e:
+        raise _as_input_error(e, env_list, labels) from None
+    n_obj = trajs.num_objects
+    if np.any(n_obj < 2):
+        i = int(np.flatnonzero(n_obj < 2)[0])
+        raise InputError(f"trajectory {i} has fewer than 2 objects", file=labels[int(trajs.env[i])], field="objects")
+    timing = {
+        "setup": round(t_setup - t0, 3),
+        "world": round(t_world - t_setup, 3),
+        "qlearning": round(t_q - t_world, 3),
+        "trajectories": round(time.perf_counter() - t_q, 3),
+    }
+    return Setup(
+        env_list,
+        labels,
+        protocol,
+        world,
+        tables,
+        training_seqs,
+        training_source,
+        source,
+        i_matrix,
+        model,
+        trajs,
+        trajectory_source,
+        timing,
+    )
+
+
+def evaluate(
+    envs=None,
+    trajectories: int | str = DEFAULT_TRAJECTORIES,
+    seed: int = 0,
+    approaches: tuple[str, ...] | None = None,
+    *,
+    protocol: Protocol | None = None,
+    training: str | Sequence[Sequence[str]] | None = None,
+    interaction: np.ndarray | None = None,
+    dynamics: Dynamics = KINEMATIC,
+    chunk: int = 128,
+    progress: bool = False,
+) -> Evaluation:
+    """Run the evaluation without writing anything. Raises ``InputError`` for bad input.
+
+    ``envs``: an ``--envs`` spec (folder, names, files; default the 8 built-in
+    homes) or a list of ``Environment``s (or of ``(environment, label)`` pairs).
+    ``trajectories``: how many to sample, or ``"real"``: MIT PlaceLab subject 1's
+    second week replayed (on ``mitlab1``). ``training``: the class sequences ``I``
+    and the Q-learning baseline learn from, or a name of ``INTERACTIONS`` (default
+    ``"mitlab1"`` for real trajectories, else ``"generated"``). ``interaction``: a
+    17x17 ``I`` to use instead of learning it. ``protocol``: every setting (default
+    ``settings.protocol()``).
+    """
+    import jax
+
+    import jaxplace
+    from jaxplace.sim import qlearning
+    from jaxplace.sim.driver import simulate
+    from jaxplace.sim.metrics import METRICS
+
+    t0 = time.perf_counter()
+    approaches = inputs.approaches(None) if approaches is None else tuple(approaches)
+    reference = "jaxplace" if "jaxplace" in approaches else approaches[0]
+    su = setup(envs, trajectories, seed, protocol=protocol, training=training, interaction=interaction)
+    protocol, world, trajs = su.protocol, su.world, su.trajectories
+    bar = None
+    if progress:
+        import sys
+
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(trajs.env), desc="simulating", unit="traj", file=sys.stderr)
+    t_sim0 = time.perf_counter()
+    try:
+        result = simulate(
+            protocol,
+            world,
+            trajs,
+            approaches,
+            su.model,
+            seed=seed,
+            dynamics=dynamics,
+            chunk=chunk,
+            progress=None if bar is None else bar.update,
+        )
+    finally:
+        if bar is not None:
+            bar.close()
+    t_sim = time.perf_counter()
+    n_obj = trajs.num_objects
+    per = {m: np.asarray(getattr(result.metrics, m)) for m in METRICS}
+    summary = summarise(per, approaches, reference)
+    record = {
+        "command": "jaxplace evaluate",
+        "jaxplace_version": jaxplace.__version__,
+        "jax_version": jax.__version__,
+        "device": str(jax.devices()[0]),
+        "seed": seed,
+        "seeds": {
+            "training_sequences": su.training_source,
+            "trajectories": su.trajectory_source,
+            "qlearning_paths": f"sampling.training_paths(seed={seed}) (stream 'qlearning')",
+            "heading_noise": f"jax.random.fold_in(PRNGKey({seed}), trajectory index)",
+        },
+        "trajectories": int(len(n_obj)),
+        "environments": [
+            {
+                "name": e.name,
+                "source": lab,
+                "shape": list(e.shape),
+                "resolution": e.resolution,
+                "free_area_m2": float(e.free.sum()) * e.resolution**2,
+                "objects": e.num_objects,
+                "waypoints": int(np.asarray(world.wp_valid[i]).sum()),
+            }
+            for i, (e, lab) in enumerate(zip(su.envs, su.labels))
+        ],
+        "approaches": list(approaches),
+        "reference": reference,
+        "dynamics": dynamics.name,
+        "settings": protocol.to_dict(),
+        "settings_by_kind": {
+            "dynamic": {**protocol.planner._asdict(), **protocol.sim._asdict()},
+            "fields": dict(protocol.fields._asdict()),
+            "static": protocol.static._asdict(),
+            "host": protocol.sampling._asdict(),
+        },
+        "interaction": {
+            "name": su.interaction_source,
+            "learned_from": None
+            if su.interaction_source == "given"
+            else f"{len(su.training)} sequences: {su.training_source}",
+            "alpha": 1.0,
+            "matrix": np.round(su.interaction, 6).tolist(),
+        },
+        "qlearning": {
+            "kappa": qlearning.KAPPA,
+            "smooth": qlearning.SMOOTH,
+            "beta": protocol.sim.q_beta,
+            "floor": qlearning.FLOOR,
+            "learned_from": f"{len(su.training)} sequences: {su.training_source}",
+        },
+        "counts": {
+            "calls": int(np.asarray(result.metrics.calls)[:, 0].sum()),
+            "trajectories_with_calls": int((np.asarray(result.metrics.calls)[:, 0] > 0).sum()),
+            "completed": int(np.asarray(result.completed).sum()),
+            "objects_visited": int(n_obj.sum()),
+        },
+        "timing_s": {
+            **su.timing_s,
+            "simulation": round(t_sim - t_sim0, 3),
+            "total": round(t_sim - t0, 3),
+        },
+        "results": summary,
+        "paper_table1": PAPER_TABLE1,
+    }
+    return Evaluation(
+        summary, result, trajs, record, [e.name for e in su.envs], su.envs, world, su.model, protocol, approaches
+    )
+
+
+def _trajectories(spec, envs, tables, seed: int, protocol: Protocol):
+    """Test trajectories: ``spec`` sampled ones, or the recorded ones of ``"real"``."""
+    from jaxplace.sim import sampling
+
+    if spec == "real":
+        from jaxplace.datasets import mitlab
+
+        recorded = mitlab.recorded_trajectories(envs[0], protocol.sampling.dwell_min, protocol.sampling.dwell_max)
+        trajs = sampling.replay(recorded, envs, seed, protocol.sampling, protocol.max_time, tables=tables)
+        return trajs, f"datasets.mitlab.recorded_trajectories (subject 1, second week), replayed with seed {seed}"
+    trajs = sampling.make_trajectories(envs, int(spec), seed, protocol.sampling, protocol.max_time, tables=tables)
+    return trajs, f"sampling.make_trajectories(seed={seed}) (stream 'test')"
+
+
+def _as_input_error(e: ValueError, envs, labels) -> InputError:
+    msg = str(e)
+    for env, lab in zip(envs, labels):
+        if f"{env.name!r}" in msg:
+            return InputError(msg, file=lab, field="objects")
+    return InputError(msg)
+
+
+__all__ = ["DEFAULT_TRAJECTORIES", "INTERACTIONS", "Evaluation", "Setup", "evaluate", "setup", "training_data"]

@@ -1,0 +1,300 @@
+"""Reading input files and writing outputs so that nothing is clobbered, mixed or
+left half written.
+
+Inputs are read only from regular files (a FIFO would block, a device file may never
+end), at most ``max_bytes`` of them.
+
+Outputs:
+
+* ``check_output_file`` / ``check_output_dir``: before any work starts, refuse an
+  ``--out`` that is not a regular file or folder (a symlink, a device, a FIFO) or
+  whose folder cannot be written, so a long run never fails at its very end.
+* ``write_file``: one file through a temporary file in the same folder and
+  ``os.replace``: the old file or the new one, never a part.
+* ``write_folder``: a set of files committed as one: written into a fresh temporary
+  folder beside the target, which is then swapped with the target in one atomic
+  ``renameat2(RENAME_EXCHANGE)`` (Linux); the old set is then deleted. A kill at any
+  instant leaves the old set or the new one under the target's name. Where the
+  exchange is not available, the old folder is first renamed aside and renamed back
+  by the next run if it was killed in between. Temporaries left by a killed run are
+  removed by the next run into the same target.
+
+Every failure raises ``InputError`` naming the path and ``--out``.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import os
+import secrets
+import shutil
+import stat
+from pathlib import Path
+
+from jaxplace.errors import InputError
+
+#: Largest input file read by default (bytes).
+DEFAULT_MAX_BYTES = 256 * 1024 * 1024
+
+
+def read_bytes(path, *, max_bytes: int = DEFAULT_MAX_BYTES, field: str | None = None) -> bytes:
+    """The bytes of a regular file (not a FIFO, device or folder), at most ``max_bytes``."""
+    name = str(path)
+    try:
+        st = os.stat(path)
+    except OSError as e:
+        raise InputError(f"cannot read: {e.strerror}", file=name, field=field) from None
+    except ValueError:  # an embedded NUL byte
+        raise InputError(
+            "cannot read: the path holds a NUL byte", file=name.replace("\0", "\\0"), field=field
+        ) from None
+    if stat.S_ISDIR(st.st_mode):
+        raise InputError("cannot read: it is a folder, not a file", file=name, field=field)
+    if not stat.S_ISREG(st.st_mode):
+        raise InputError("cannot read: not a regular file", file=name, field=field)
+    if st.st_size > max_bytes:
+        raise InputError(f"cannot read: larger than {max_bytes // (1024 * 1024)} MiB", file=name, field=field)
+    try:
+        with open(path, "rb") as f:
+            data = f.read(max_bytes + 1)
+    except OSError as e:
+        raise InputError(f"cannot read: {e.strerror}", file=name, field=field) from None
+    if len(data) > max_bytes:
+        raise InputError(f"cannot read: larger than {max_bytes // (1024 * 1024)} MiB", file=name, field=field)
+    return data
+
+
+def read_text(path, *, max_bytes: int = DEFAULT_MAX_BYTES, field: str | None = None) -> str:
+    """``read_bytes`` decoded as UTF-8 (``InputError`` if it is not)."""
+    data = read_bytes(path, max_bytes=max_bytes, field=field)
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise InputError(f"not a UTF-8 text file (byte {e.start})", file=str(path), field=field) from None
+
+
+# --------------------------------------------------------------------------- output checks
+
+
+def _error(path, message: str) -> InputError:
+    return InputError(message, file=str(path), field="--out")
+
+
+def _writable_ancestor(path, folder: Path) -> None:
+    existing = folder.absolute()
+    while not existing.exists():
+        existing = existing.parent
+    if not existing.is_dir():
+        raise _error(path, f"cannot write: {str(existing)!r} is not a folder")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise _error(path, "cannot write: permission denied")
+
+
+def check_output_file(path, *, parents: bool = False) -> Path:
+    """``path`` can take a new file: it is absent or a regular file (not a symlink,
+    device, FIFO or folder), in a writable folder (with ``parents``: or in a folder
+    that can be created). Returns it as a ``Path``."""
+    if str(path) == "":
+        raise _error(path, "empty path")
+    p = Path(path)
+    try:
+        st = os.lstat(p)
+    except FileNotFoundError:
+        st = None
+    except OSError as e:
+        raise _error(path, f"cannot write: {e.strerror}") from None
+    if st is not None:
+        if stat.S_ISLNK(st.st_mode):
+            raise _error(path, "cannot write: it is a symbolic link; give a regular file")
+        if stat.S_ISDIR(st.st_mode):
+            raise _error(path, "cannot write: it is a folder; give a file")
+        if not stat.S_ISREG(st.st_mode):
+            raise _error(path, "cannot write: not a regular file (a device, FIFO or socket)")
+    folder = p.parent if str(p.parent) else Path(".")
+    if parents and not folder.exists():
+        _writable_ancestor(path, folder)
+        return p
+    if not folder.is_dir():
+        raise _error(path, f"cannot write: no folder {str(folder)!r}")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise _error(path, "cannot write: permission denied")
+    return p
+
+
+def check_output_dir(path, names=None) -> Path:
+    """``path`` can take a folder of outputs: absent (its parent is created when the
+    outputs are written) or a real folder (not a symlink) in a writable parent.
+    ``names``: the files the command writes; an existing folder holding anything else
+    is refused, since committing the new set replaces the whole folder."""
+    if str(path) == "":
+        raise _error(path, "empty path")
+    p = Path(path)
+    try:
+        st = os.lstat(p)
+    except FileNotFoundError:
+        st = None
+    except OSError as e:
+        raise _error(path, f"cannot write: {e.strerror}") from None
+    if st is not None:
+        if stat.S_ISLNK(st.st_mode):
+            raise _error(path, "cannot write: it is a symbolic link; give a real folder")
+        if not stat.S_ISDIR(st.st_mode):
+            raise _error(path, "cannot write: it exists and is not a folder")
+        if names is not None:
+            try:
+                other = sorted(set(os.listdir(p)) - set(names))
+            except OSError as e:
+                raise _error(path, f"cannot read the folder: {e.strerror}") from None
+            if other:
+                raise _error(
+                    path,
+                    f"cannot write: the folder holds files this command does not write (e.g. {other[0]!r}); "
+                    "give a new folder or one holding only this command's outputs",
+                )
+    _writable_ancestor(path, p.absolute().parent)
+    return p
+
+
+# --------------------------------------------------------------------------- writing
+
+
+def _tmp_name(target: Path, tag: str, suffix: str = "") -> Path:
+    return target.parent / f".{target.name}.{tag}.{os.getpid()}.{secrets.token_hex(4)}{suffix}"
+
+
+def write_file(path, data: str | bytes, *, parents: bool = False) -> None:
+    """Write ``data`` to ``path`` atomically (module doc); the umask sets the mode.
+    ``parents``: create missing folders."""
+    target = check_output_file(path, parents=parents)
+    if parents:
+        try:
+            target.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise _error(path, f"cannot write: {e.strerror}") from None
+    tmp = _tmp_name(target, "tmp")
+    mode = "wb" if isinstance(data, bytes) else "w"
+    try:
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+    except OSError as e:
+        raise _error(path, f"cannot write: {e.strerror}") from None
+    try:
+        with os.fdopen(fd, mode, **({} if mode == "wb" else {"encoding": "utf-8"})) as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, target)
+    except BaseException as e:
+        tmp.unlink(missing_ok=True)
+        if isinstance(e, OSError):
+            raise _error(path, f"cannot write: {e.strerror}") from None
+        raise
+
+
+def save_figure(fig, path, dpi: int = 150) -> None:
+    """A matplotlib figure as PNG, written atomically (``write_file``; missing
+    folders are created)."""
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi)
+    write_file(path, buf.getvalue(), parents=True)
+
+
+_RENAME_EXCHANGE = 2
+_AT_FDCWD = -100
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap two paths atomically (Linux ``renameat2``); False where unsupported."""
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+        fn = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    fn.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]
+    rc = fn(_AT_FDCWD, os.fsencode(a), _AT_FDCWD, os.fsencode(b), _RENAME_EXCHANGE)
+    if rc == 0:
+        return True
+    err = ctypes.get_errno()
+    if err in (22, 38, 95):  # EINVAL, ENOSYS, EOPNOTSUPP: no exchange on this system
+        return False
+    raise OSError(err, os.strerror(err))
+
+
+def _leftovers(target: Path) -> list[Path]:
+    prefix = f".{target.name}."
+    try:
+        return [p for p in target.parent.iterdir() if p.name.startswith(prefix) and p.name.endswith(".part")]
+    except OSError:
+        return []
+
+
+def recover_folder(target) -> None:
+    """Undo what a killed ``write_folder`` left: a set renamed aside comes back if
+    the target is missing; other temporaries are removed."""
+    target = Path(target)
+    for p in _leftovers(target):
+        if ".old." in p.name and not target.exists():
+            os.rename(p, target)
+    for p in _leftovers(target):
+        shutil.rmtree(p, ignore_errors=True)
+
+
+def write_folder(out, files: dict[str, str | bytes], names=None) -> None:
+    """Commit ``files`` (name -> content) as the whole content of folder ``out``
+    (module doc): after it returns, ``out`` holds exactly these files. ``names``
+    (default: the names of ``files``): what an existing ``out`` may hold."""
+    target = check_output_dir(out, list(files) if names is None else names)
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        recover_folder(target)
+        new = _tmp_name(target, "new", ".part")
+        new.mkdir()
+    except OSError as e:
+        raise _error(out, f"cannot write: {e.strerror}") from None
+    try:
+        for name, data in files.items():
+            if "/" in name or name in ("", ".", ".."):
+                raise ValueError(f"write_folder: bad file name {name!r}")
+            mode = "wb" if isinstance(data, bytes) else "w"
+            with open(new / name, mode, **({} if mode == "wb" else {"encoding": "utf-8"})) as f:
+                f.write(data)
+                f.flush()
+                os.fsync(f.fileno())
+        os.chmod(new, 0o777 & ~_umask())
+        if not target.exists():
+            os.rename(new, target)
+            return
+        if _exchange(new, target):
+            shutil.rmtree(new, ignore_errors=True)  # the old set, now under the temporary name
+            return
+        old = _tmp_name(target, "old", ".part")
+        os.rename(target, old)
+        os.rename(new, target)
+        shutil.rmtree(old, ignore_errors=True)
+    except OSError as e:
+        shutil.rmtree(new, ignore_errors=True)
+        raise _error(out, f"cannot write: {e.strerror}") from None
+    except BaseException:
+        shutil.rmtree(new, ignore_errors=True)
+        raise
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+__all__ = [
+    "DEFAULT_MAX_BYTES",
+    "check_output_dir",
+    "check_output_file",
+    "read_bytes",
+    "read_text",
+    "recover_folder",
+    "save_figure",
+    "write_file",
+    "write_folder",
+]

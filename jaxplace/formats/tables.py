@@ -1,0 +1,34 @@
+"""CSV tables with comments, read with the line number of every row.
+
+Lines starting with ``#`` and blank lines are skipped; the first remaining line is
+the header; a row with more fields than the header is an error naming its line.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+from pathlib import Path
+
+from jaxplace.errors import InputError
+from jaxplace.formats.files import read_text
+
+
+def read_rows(path: Path) -> list[tuple[int, dict]]:
+    """CSV rows as dicts (values stripped) with their 1-based line numbers."""
+    text = read_text(path)
+    lines = [(i + 1, ln) for i, ln in enumerate(text.splitlines()) if ln.strip() and not ln.lstrip().startswith("#")]
+    if not lines:
+        raise InputError("no header line", file=str(path))
+    reader = csv.reader(io.StringIO("\n".join(ln for _, ln in lines)))
+    rows = list(reader)
+    header = [h.strip() for h in rows[0]]
+    out = []
+    for (lineno, _), row in zip(lines[1:], rows[1:]):
+        if len(row) > len(header):
+            raise InputError(f"line {lineno}: {len(row)} fields, header has {len(header)}", file=str(path))
+        out.append((lineno, {h: (row[i].strip() if i < len(row) else "") for i, h in enumerate(header)}))
+    return out
+
+
+__all__ = ["read_rows"]

@@ -1,0 +1,196 @@
+"""The host driver of the closed loop: many trajectories in chunks of compiled calls.
+
+``simulate`` groups trajectories (a ``sampling.Trajectories``) by environment and
+steps ``chunk // E`` trajectories of every environment at once per compiled call
+(``loop.simulate_worlds``; groups padded by repeating a trajectory, whose copies are
+dropped), so one compilation serves the whole run; ``simulate_trace`` runs one
+trajectory with its full record. Both take the settings as a ``settings.Protocol``
+and fit the motion loops' static bounds to the data (``settings.loop_bounds``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxplace.planner import Model, default_model
+from jaxplace.sim import policies as policies_mod
+from jaxplace.sim.dynamics import KINEMATIC, Dynamics
+from jaxplace.sim.loop import Result, Trace, simulate_batch, simulate_worlds
+from jaxplace.sim.person import TrajectoryArrays
+from jaxplace.sim.settings import Protocol, SimStatic, loop_bounds
+from jaxplace.sim.world import World, env_world
+
+
+def trajectory_keys(seed: int, n: int) -> np.ndarray:
+    """Raw PRNG keys of trajectories ``0 .. n-1`` of ``seed`` ([n, 2] uint32)."""
+    base = jax.random.PRNGKey(int(seed))
+    return np.asarray(jax.vmap(lambda i: jax.random.fold_in(base, i))(jnp.arange(n, dtype=jnp.uint32)))
+
+
+def trajectory_arrays(trajectories, index: np.ndarray, keys: np.ndarray) -> TrajectoryArrays:
+    """Device arrays for the trajectories ``index`` of a ``sampling.Trajectories``."""
+    return TrajectoryArrays(
+        jnp.asarray(np.asarray(trajectories.objects)[index], jnp.int32),
+        jnp.asarray(np.asarray(trajectories.dwell)[index], jnp.float32),
+        jnp.asarray(np.asarray(trajectories.speed)[index], jnp.float32),
+        jnp.asarray(np.asarray(trajectories.waypoint)[index], jnp.int32),
+        jnp.asarray(np.asarray(trajectories.robot_start)[index], jnp.int32),
+        jnp.asarray(keys[index], jnp.uint32),
+    )
+
+
+def check_trajectories(trajectories, num_envs: int, dt: float) -> None:
+    """Host-side sanity checks the simulator relies on (``ValueError``)."""
+    obj = np.asarray(trajectories.objects)
+    if obj.ndim != 2 or obj.shape[0] == 0:
+        raise ValueError("trajectories: objects must be [N, L] with N >= 1")
+    n_obj = (obj >= 0).sum(axis=1)
+    if np.any(n_obj < 2):
+        i = int(np.flatnonzero(n_obj < 2)[0])
+        raise ValueError(f"trajectory {i} has {int(n_obj[i])} object(s); at least 2 are needed")
+    gaps = np.flatnonzero(np.any(np.diff((obj >= 0).astype(np.int8), axis=1) > 0, axis=1))
+    if gaps.size:
+        raise ValueError(f"trajectory {int(gaps[0])}: objects must be -1 padded at the end only")
+    env = np.asarray(trajectories.env)
+    if np.any((env < 0) | (env >= num_envs)):
+        raise ValueError("trajectories: env index out of range")
+    valid = obj >= 0
+    dwell = np.asarray(trajectories.dwell)
+    if np.any(dwell[valid] < dt - 1e-6) or not np.all(np.isfinite(dwell[valid])):
+        raise ValueError(f"trajectories: every dwell must be finite and at least dt = {dt} s")
+    speed = np.asarray(trajectories.speed)
+    legs = valid.copy()
+    legs[:, 0] = False
+    if np.any(speed[legs] <= 0) or not np.all(np.isfinite(speed[legs])):
+        raise ValueError("trajectories: every leg speed must be finite and > 0")
+
+
+def fitted_static(protocol: Protocol, world: World, trajectories) -> SimStatic:
+    """``protocol.static`` with its motion-loop bounds fitted to the fastest leg of
+    ``trajectories``, the largest robot speed and follow distance of ``protocol.sim``
+    (which may hold a batch of values) and the finest grid of ``world``."""
+    static = protocol.static
+    spu = 1.0 / (float(np.max(np.asarray(protocol.planner.f_update))) * static.dt)
+    if np.ndim(protocol.planner.f_update) or abs(spu - static.steps_per_update) > 1e-6:
+        raise ValueError(
+            f"the planner's f_update must be the loop's update rate 1 / (steps_per_update * dt) = "
+            f"{1.0 / (static.steps_per_update * static.dt):g} Hz (use settings.protocol)"
+        )
+    speed = np.asarray(trajectories.speed)
+    bounds = loop_bounds(
+        static.dt,
+        float(speed.max()) if speed.size else 0.0,
+        float(np.max(np.asarray(protocol.sim.robot_speed))),
+        float(np.max(np.asarray(protocol.sim.follow_distance))),
+        float(np.min(np.asarray(world.resolution))),
+    )
+    return static._replace(**bounds)
+
+
+def _check_short(result: Result) -> None:
+    if np.any(np.asarray(result.short)):
+        raise RuntimeError("a motion loop ran out of iterations: SimStatic's bounds are too small for these inputs")
+
+
+def simulate(
+    protocol: Protocol,
+    world: World,
+    trajectories,
+    approaches: Sequence[str] = policies_mod.APPROACHES,
+    model: Model | None = None,
+    *,
+    seed: int | None = None,
+    dynamics: Dynamics = KINEMATIC,
+    chunk: int = 128,
+    progress: Callable[[int], None] | None = None,
+) -> Result:
+    """Every trajectory with every approach (module doc). Returns a ``Result`` of
+    numpy arrays, metrics ``[N, A]`` in the order of ``approaches``;
+    ``progress(n)`` is called after each compiled call with the number of
+    trajectories done. ``seed`` (default the trajectories' seed) seeds the heading
+    noise."""
+    model = default_model() if model is None else model
+    static = fitted_static(protocol, world, trajectories)
+    params = protocol.planner.as_arrays()
+    sim = protocol.sim.as_arrays()
+    pol = policies_mod.lookup(approaches)
+    n_env = int(world.free.shape[0])  # a shape: no device-to-host copy
+    check_trajectories(trajectories, n_env, static.dt)
+    n = int(np.asarray(trajectories.env).shape[0])
+    keys = trajectory_keys(trajectories.seed if seed is None else seed, n)
+    env = np.asarray(trajectories.env)
+    present = np.unique(env)
+    groups = [np.flatnonzero(env == e) for e in present]
+    sub = world if len(present) == n_env else jax.tree_util.tree_map(lambda x: x[jnp.asarray(present)], world)
+    largest = max(len(g) for g in groups)
+    n_calls = int(math.ceil(largest / max(1, int(chunk) // len(present))))
+    per_env = int(math.ceil(largest / n_calls))  # balanced: as little padding as possible
+    out = None  # per leaf: [n, ...], filled chunk by chunk (vectorised scatter, no per-trajectory loop)
+    for c in range(n_calls):
+        parts = [g[c * per_env : (c + 1) * per_env] for g in groups]
+        idx = np.stack([np.concatenate([p, np.full(per_env - len(p), g[0])]) for p, g in zip(parts, groups)])
+        trajs = trajectory_arrays(trajectories, idx.reshape(-1), keys)
+        trajs = jax.tree_util.tree_map(lambda x: x.reshape((len(present), per_env) + x.shape[1:]), trajs)
+        res = simulate_worlds(params, sim, model, sub, trajs, None, static=static, policies=pol, dynamics=dynamics)
+        res = jax.tree_util.tree_map(np.asarray, res)
+        if out is None:
+            out = jax.tree_util.tree_map(lambda x: np.empty((n,) + x.shape[2:], x.dtype), res)
+        for e, p in enumerate(parts):
+            if len(p):
+                jax.tree_util.tree_map(lambda o, x, e=e, p=p: o.__setitem__(p, x[e, : len(p)]), out, res)
+        if progress is not None:
+            progress(sum(len(p) for p in parts))
+    _check_short(out)
+    return out
+
+
+def simulate_trace(
+    protocol: Protocol,
+    world: World,
+    trajectories,
+    index: int,
+    approaches: Sequence[str] = policies_mod.APPROACHES,
+    model: Model | None = None,
+    *,
+    seed: int | None = None,
+    dynamics: Dynamics = KINEMATIC,
+) -> tuple[Result, Trace]:
+    """One trajectory with its full ``Trace`` (numpy), for figures and tests."""
+    model = default_model() if model is None else model
+    static = fitted_static(protocol, world, trajectories)
+    pol = policies_mod.lookup(approaches)
+    ids = jnp.arange(len(pol), dtype=jnp.int32)
+    n = int(np.asarray(trajectories.env).shape[0])
+    keys = trajectory_keys(trajectories.seed if seed is None else seed, n)
+    e = int(np.asarray(trajectories.env)[index])
+    res, tr = simulate_batch(
+        protocol.planner.as_arrays(),
+        protocol.sim.as_arrays(),
+        model,
+        env_world(world, e),
+        trajectory_arrays(trajectories, np.array([index]), keys),
+        ids,
+        static=static,
+        policies=pol,
+        dynamics=dynamics,
+        trace=True,
+    )
+    squeeze = lambda x: np.asarray(x)[0]  # noqa: E731
+    res, tr = jax.tree_util.tree_map(squeeze, res), jax.tree_util.tree_map(squeeze, tr)
+    _check_short(res)
+    return res, tr
+
+
+__all__ = [
+    "check_trajectories",
+    "fitted_static",
+    "simulate",
+    "simulate_trace",
+    "trajectory_arrays",
+    "trajectory_keys",
+]
