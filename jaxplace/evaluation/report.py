@@ -18,7 +18,7 @@ import math
 import numpy as np
 
 from jaxplace.evaluation.stats import paired_ttest
-from jaxplace.sim.metrics import BETTER, METRICS
+from jaxplace.sim.metrics import BETTER, COMFORT_METRICS, METRICS, TABLE1_METRICS
 from jaxplace.sim.metrics import LABELS as METRIC_LABELS
 from jaxplace.sim.policies import LABELS
 
@@ -74,42 +74,57 @@ def _fmt_p(p) -> str:
     return f"{p:.2g}" if p >= 1e-4 else f"{p:.1e}"
 
 
-def table_markdown(summary: dict, approaches, reference: str, meta: dict) -> str:
-
+def _metric_tables(summary: dict, approaches, reference: str, metrics) -> list[str]:
+    """Markdown lines: means and stds of ``metrics``, then the paired t-tests."""
     head = METRIC_LABELS
     lines = [
-        "# Table I (jaxplace evaluate)",
-        "",
-        f"{meta['trajectories']} trajectories in {meta['environments']} environments, seed {meta['seed']}; "
-        "mean ± std over trajectories (time until assistance: over trajectories with at least one call).",
-        "",
-        "| Approach | " + " | ".join(f"{head[m]} ({BETTER[m]} is better)" for m in METRICS) + " |",
-        "|---|" + "---|" * len(METRICS),
+        "| Approach | " + " | ".join(f"{head[m]} ({BETTER[m]} is better)" for m in metrics) + " |",
+        "|---|" + "---|" * len(metrics),
     ]
     for name in approaches:
-        cells = []
-        for m in METRICS:
-            e = summary[name][m]
-            cells.append(f"{_fmt(e['mean'])} ± {_fmt(e['std'])}")
+        cells = [f"{_fmt(summary[name][m]['mean'])} ± {_fmt(summary[name][m]['std'])}" for m in metrics]
         lines.append(f"| {LABELS.get(name, name)} | " + " | ".join(cells) + " |")
     lines += [
         "",
         f"Paired t-tests, {LABELS.get(reference, reference)} against each approach (two-sided, alpha = 0.05; "
         "t > 0: the reference has the larger value):",
         "",
-        "| Against | " + " | ".join(f"{head[m]}: t, p" for m in METRICS) + " |",
-        "|---|" + "---|" * len(METRICS),
+        "| Against | " + " | ".join(f"{head[m]}: t, p" for m in metrics) + " |",
+        "|---|" + "---|" * len(metrics),
     ]
     for name in approaches:
         if name == reference:
             continue
         cells = []
-        for m in METRICS:
+        for m in metrics:
             e = summary[name][m]
             sig = "" if e["p"] is None or e["p"] >= 0.05 else " *"
             cells.append(f"{_fmt(e['t'])}, {_fmt_p(e['p'])}{sig}")
         lines.append(f"| {LABELS.get(name, name)} | " + " | ".join(cells) + " |")
-    lines += ["", "`*`: significant at p < 0.05.", ""]
+    return lines
+
+
+def table_markdown(summary: dict, approaches, reference: str, meta: dict) -> str:
+    """Table I and the comfort of the person, with paired t-tests (Markdown)."""
+    lines = [
+        "# Table I (jaxplace evaluate)",
+        "",
+        f"{meta['trajectories']} trajectories in {meta['environments']} environments, seed {meta['seed']}; "
+        "mean ± std over trajectories (time until assistance: over trajectories with at least one call).",
+        "",
+        *_metric_tables(summary, approaches, reference, TABLE1_METRICS),
+        "",
+        "## Comfort of the person",
+        "",
+        "Share of the time the robot is within the intimate (0.45 m) and personal (1.2 m) zones of the person, "
+        "the closest it came, and how often per minute it turned back (direction of travel turning by more "
+        "than 90 degrees within one second while moving).",
+        "",
+        *_metric_tables(summary, approaches, reference, COMFORT_METRICS),
+        "",
+        "`*`: significant at p < 0.05.",
+        "",
+    ]
     return "\n".join(lines)
 
 
@@ -122,13 +137,13 @@ def paper_comparison_markdown(summary: dict, approaches) -> str:
         "",
         "Means over trajectories. Paper: its Table I (its own 8 homes, 540 trajectories, no spread reported).",
         "",
-        "| Approach | " + " | ".join(f"{head[m]}: ours / paper" for m in METRICS) + " |",
-        "|---|" + "---|" * len(METRICS),
+        "| Approach | " + " | ".join(f"{head[m]}: ours / paper" for m in TABLE1_METRICS) + " |",
+        "|---|" + "---|" * len(TABLE1_METRICS),
     ]
     for name in approaches:
         paper = PAPER_TABLE1.get(name)
         cells = []
-        for m in METRICS:
+        for m in TABLE1_METRICS:
             ours = summary[name][m]["mean"]
             theirs = "–" if paper is None else f"{paper[m]:.2f}"
             cells.append(f"{'n/a' if ours is None else f'{ours:.2f}'} / {theirs}")

@@ -143,7 +143,13 @@ def _robot_step(
     pos = dyn.position(new, world)
     dp = jnp.sqrt(jnp.sum((pos - person_pos) ** 2)) * world.resolution
     acc = metrics_mod.update(
-        robot.acc, active=active, call=call, time_to_assist=tta, distance_to_person=dp, travelled=travelled
+        robot.acc,
+        active=active,
+        call=call,
+        time_to_assist=tta,
+        distance_to_person=dp,
+        travelled=travelled,
+        displacement=(pos - dyn.position(robot.state, world)) * world.resolution,
     )
     out = (pos, call, jnp.where(call, tta, 0.0), assisting, short)
     return RobotSim(new, assisting, assist_obj, acc), out
@@ -176,7 +182,10 @@ def simulate_one(
     sc = scene(world)
     person = person_init(traj, world)
     robot0 = RobotSim(
-        dynamics.init(sim, traj.robot_start, world), jnp.array(False), jnp.zeros((), jnp.int32), metrics_mod.init()
+        dynamics.init(sim, traj.robot_start, world),
+        jnp.array(False),
+        jnp.zeros((), jnp.int32),
+        metrics_mod.init(max(1, round(1.0 / dt))),
     )
     robots = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (n_app,) + jnp.shape(x)), robot0)
     pstates = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (n_app,) + x.shape), policies_mod.init_state(world))
@@ -243,7 +252,7 @@ def simulate_one(
 
     carry = (person, robots, pstates, jnp.array(False))
     (person, robots, _, short), (rec, urec) = jax.lax.scan(update, carry, jnp.arange(static.num_updates))
-    res = Result(metrics_mod.finalize(robots.acc), person.t_done, person.phase == DONE, short)
+    res = Result(metrics_mod.finalize(robots.acc, dt), person.t_done, person.phase == DONE, short)
     if not trace:
         return res, None
     flat = jax.tree_util.tree_map(lambda x: x.reshape((-1,) + x.shape[2:]), rec)
