@@ -12,6 +12,15 @@ Bad input (an environment file with no free cell, objects unreachable from each
 other, an unknown class, too few objects for a trajectory of two, a nonsense flag
 value, an ``--out`` that cannot be written) prints one line naming the file and
 field and exits with status 2 before anything is simulated, leaving nothing behind.
+
+Devices and hosts: the trajectories of each compiled call are sharded over the
+local devices (``--devices N``; default all). Started as several processes (the
+environment of ``jaxplace.devices.initialize_from_env``: ``JAX_COORDINATOR_ADDRESS``,
+``JAX_NUM_PROCESSES``, ``JAX_PROCESS_ID``, or a SLURM allocation), every process
+builds the same setup, runs its contiguous share of the trajectories and writes its
+results to ``OUT.shards/part-I-of-N.npz``; process 0 waits for every part
+(``JAXPLACE_MERGE_TIMEOUT`` seconds, default 3600), merges them in order and writes
+the same outputs as a run of one process, then removes the parts.
 """
 
 from __future__ import annotations
@@ -94,6 +103,9 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
         "jaxplace.sim.settings.SETTINGS (simulation, sampling and planner settings)",
     )
     p.add_argument("--chunk", type=positive_int, default=128, help="trajectories per compiled batch (default 128)")
+    p.add_argument(
+        "--devices", type=positive_int, default=None, help="local devices to shard the trajectories over (default: all)"
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
 
@@ -108,6 +120,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 def run(args) -> int:
     """The ``evaluate`` command: returns the exit status (2 on bad input)."""
+    from jaxplace import devices
     from jaxplace.errors import InputError
     from jaxplace.evaluation import inputs
     from jaxplace.evaluation.pipeline import evaluate
@@ -118,18 +131,29 @@ def run(args) -> int:
         approaches = inputs.approaches(args.approaches)
         values = inputs.overrides(args.set)
         check_output_dir(args.out, OUTPUT_FILES)
+        procs = devices.initialize_from_env()
+        try:
+            mesh = devices.local_mesh(args.devices)
+        except ValueError as e:
+            raise InputError(str(e), field="--devices") from None
         envs, labels = inputs.environments(args.envs)
         protocol = inputs.protocol(values, envs)
-        ev = evaluate(
-            list(zip(envs, labels)),
-            args.trajectories,
-            args.seed,
-            approaches,
-            protocol=protocol,
-            training=args.interaction,
-            chunk=args.chunk,
-            progress=not args.quiet,
-        )
+        kw = dict(protocol=protocol, training=args.interaction)
+        if procs.count > 1:
+            ev = _run_processes(args, procs, mesh, list(zip(envs, labels)), approaches, kw)
+            if ev is None:
+                return 0
+        else:
+            ev = evaluate(
+                list(zip(envs, labels)),
+                args.trajectories,
+                args.seed,
+                approaches,
+                chunk=args.chunk,
+                progress=not args.quiet,
+                devices=mesh.size,
+                **kw,
+            )
         files = output_files(ev)
         write_folder(args.out, files)
     except InputError as e:
@@ -139,6 +163,62 @@ def run(args) -> int:
         print(files["table1.md"])
         print(f"wrote {', '.join(os.path.join(args.out, f) for f in OUTPUT_FILES)}", file=sys.stderr)
     return 0
+
+
+def _run_processes(args, procs, mesh, envs, approaches, kw):
+    """This process's share of a multi-process run (module doc); process 0 returns
+    the merged ``Evaluation``, the others None."""
+    import io
+    import shutil
+    import time
+    from pathlib import Path
+
+    import jax
+    import numpy as np
+
+    from jaxplace import devices
+    from jaxplace.errors import InputError
+    from jaxplace.evaluation.pipeline import evaluation, run_loop, setup
+    from jaxplace.formats.files import write_file
+
+    t0 = time.perf_counter()
+    su = setup(envs, args.trajectories, args.seed, **kw)
+    n = len(su.trajectories.env)
+    part = devices.process_slice(n, procs)
+    result = run_loop(
+        su, approaches, args.seed, chunk=args.chunk, progress=not args.quiet, devices=mesh.size, part=part
+    )
+    leaves, treedef = jax.tree_util.tree_flatten(result)
+    shards = Path(f"{args.out}.shards")
+    shards.mkdir(parents=True, exist_ok=True)
+    buf = io.BytesIO()
+    np.savez(buf, *leaves)
+    name = f"part-{procs.index:04d}-of-{procs.count:04d}.npz"
+    write_file(shards / name, buf.getvalue())
+    if procs.index != 0:
+        if not args.quiet:
+            print(f"process {procs.index} wrote {shards / name}", file=sys.stderr)
+        return None
+    timeout = float(os.environ.get("JAXPLACE_MERGE_TIMEOUT", "3600"))
+    names = [f"part-{i:04d}-of-{procs.count:04d}.npz" for i in range(procs.count)]
+    deadline = time.monotonic() + timeout
+    while not all((shards / m).exists() for m in names):
+        if time.monotonic() > deadline:
+            missing = [m for m in names if not (shards / m).exists()]
+            raise InputError(
+                f"no result from {len(missing)} process(es) after {timeout:g} s", file=str(shards / missing[0])
+            )
+        time.sleep(0.2)
+    parts = []
+    for m in names:
+        with np.load(shards / m) as z:
+            parts.append([z[f"arr_{k}"] for k in range(len(leaves))])
+    merged = jax.tree_util.tree_unflatten(treedef, [np.concatenate(xs) for xs in zip(*parts)])
+    shutil.rmtree(shards, ignore_errors=True)
+    timing = {"simulation_and_merge": round(time.perf_counter() - t0, 3)}
+    return evaluation(
+        su, merged, approaches, args.seed, devices=devices.describe(mesh), processes=procs.count, timing_s=timing
+    )
 
 
 class _ArgError(Exception):

@@ -155,42 +155,23 @@ def setup(
     )
 
 
-def evaluate(
-    envs=None,
-    trajectories: int | str = DEFAULT_TRAJECTORIES,
-    seed: int = 0,
-    approaches: tuple[str, ...] | None = None,
+def run_loop(
+    su: Setup,
+    approaches: tuple[str, ...],
+    seed: int,
     *,
-    protocol: Protocol | None = None,
-    training: str | Sequence[Sequence[str]] | None = None,
-    interaction: np.ndarray | None = None,
     dynamics: Dynamics = KINEMATIC,
     chunk: int = 128,
     progress: bool = False,
-) -> Evaluation:
-    """Run the evaluation without writing anything. Raises ``InputError`` for bad input.
+    devices: int | None = None,
+    part: slice | None = None,
+):
+    """The closed loop over the setup's trajectories (``part``: only those, with the
+    noise they have in the whole set), on ``devices`` local devices (default all).
+    Returns ``sim.loop.Result`` (numpy)."""
+    from jaxplace.sim.driver import simulate, subset
 
-    ``envs``: an ``--envs`` spec (folder, names, files; default the 8 built-in
-    homes) or a list of ``Environment``s (or of ``(environment, label)`` pairs).
-    ``trajectories``: how many to sample, or ``"real"``: MIT PlaceLab subject 1's
-    second week replayed (on ``mitlab1``). ``training``: the class sequences ``I``
-    and the Q-learning baseline learn from, or a name of ``INTERACTIONS`` (default
-    ``"mitlab1"`` for real trajectories, else ``"generated"``). ``interaction``: a
-    17x17 ``I`` to use instead of learning it. ``protocol``: every setting (default
-    ``settings.protocol()``).
-    """
-    import jax
-
-    import jaxplace
-    from jaxplace.sim import qlearning
-    from jaxplace.sim.driver import simulate
-    from jaxplace.sim.metrics import METRICS
-
-    t0 = time.perf_counter()
-    approaches = inputs.approaches(None) if approaches is None else tuple(approaches)
-    reference = "jaxplace" if "jaxplace" in approaches else approaches[0]
-    su = setup(envs, trajectories, seed, protocol=protocol, training=training, interaction=interaction)
-    protocol, world, trajs = su.protocol, su.world, su.trajectories
+    trajs = su.trajectories if part is None else subset(su.trajectories, part)
     bar = None
     if progress:
         import sys
@@ -198,11 +179,10 @@ def evaluate(
         from tqdm import tqdm
 
         bar = tqdm(total=len(trajs.env), desc="simulating", unit="traj", file=sys.stderr)
-    t_sim0 = time.perf_counter()
     try:
-        result = simulate(
-            protocol,
-            world,
+        return simulate(
+            su.protocol,
+            su.world,
             trajs,
             approaches,
             su.model,
@@ -210,11 +190,35 @@ def evaluate(
             dynamics=dynamics,
             chunk=chunk,
             progress=None if bar is None else bar.update,
+            devices=devices,
+            start=0 if part is None else part.start,
         )
     finally:
         if bar is not None:
             bar.close()
-    t_sim = time.perf_counter()
+
+
+def evaluation(
+    su: Setup,
+    result,
+    approaches: tuple[str, ...],
+    seed: int,
+    *,
+    dynamics: Dynamics = KINEMATIC,
+    devices: list[str] | None = None,
+    processes: int = 1,
+    timing_s: dict | None = None,
+) -> Evaluation:
+    """Summaries and the record of every setting and seed, from a setup and the
+    closed loop's ``result`` over all of its trajectories."""
+    import jax
+
+    import jaxplace
+    from jaxplace.sim import qlearning
+    from jaxplace.sim.metrics import METRICS
+
+    reference = "jaxplace" if "jaxplace" in approaches else approaches[0]
+    protocol, world, trajs = su.protocol, su.world, su.trajectories
     n_obj = trajs.num_objects
     per = {m: np.asarray(getattr(result.metrics, m)) for m in METRICS}
     summary = summarise(per, approaches, reference)
@@ -223,6 +227,8 @@ def evaluate(
         "jaxplace_version": jaxplace.__version__,
         "jax_version": jax.__version__,
         "device": str(jax.devices()[0]),
+        "devices": devices or [str(jax.devices()[0])],
+        "processes": processes,
         "seed": seed,
         "seeds": {
             "training_sequences": su.training_source,
@@ -274,16 +280,53 @@ def evaluate(
             "completed": int(np.asarray(result.completed).sum()),
             "objects_visited": int(n_obj.sum()),
         },
-        "timing_s": {
-            **su.timing_s,
-            "simulation": round(t_sim - t_sim0, 3),
-            "total": round(t_sim - t0, 3),
-        },
+        "timing_s": {**su.timing_s, **(timing_s or {})},
         "results": summary,
         "paper_table1": PAPER_TABLE1,
     }
     return Evaluation(
         summary, result, trajs, record, [e.name for e in su.envs], su.envs, world, su.model, protocol, approaches
+    )
+
+
+def evaluate(
+    envs=None,
+    trajectories: int | str = DEFAULT_TRAJECTORIES,
+    seed: int = 0,
+    approaches: tuple[str, ...] | None = None,
+    *,
+    protocol: Protocol | None = None,
+    training: str | Sequence[Sequence[str]] | None = None,
+    interaction: np.ndarray | None = None,
+    dynamics: Dynamics = KINEMATIC,
+    chunk: int = 128,
+    progress: bool = False,
+    devices: int | None = None,
+) -> Evaluation:
+    """Run the evaluation without writing anything. Raises ``InputError`` for bad input.
+
+    ``envs``: an ``--envs`` spec (folder, names, files; default the 8 built-in
+    homes) or a list of ``Environment``s (or of ``(environment, label)`` pairs).
+    ``trajectories``: how many to sample, or ``"real"``: MIT PlaceLab subject 1's
+    second week replayed (on ``mitlab1``). ``training``: the class sequences ``I``
+    and the Q-learning baseline learn from, or a name of ``INTERACTIONS`` (default
+    ``"mitlab1"`` for real trajectories, else ``"generated"``). ``interaction``: a
+    17x17 ``I`` to use instead of learning it. ``protocol``: every setting (default
+    ``settings.protocol()``). ``devices``: local devices the trajectories are
+    sharded over (default all; the results do not depend on it).
+    """
+    from jaxplace import devices as devices_mod
+
+    t0 = time.perf_counter()
+    approaches = inputs.approaches(None) if approaches is None else tuple(approaches)
+    su = setup(envs, trajectories, seed, protocol=protocol, training=training, interaction=interaction)
+    mesh = devices_mod.local_mesh(devices)
+    t_sim0 = time.perf_counter()
+    result = run_loop(su, approaches, seed, dynamics=dynamics, chunk=chunk, progress=progress, devices=mesh.size)
+    t_sim = time.perf_counter()
+    timing = {"simulation": round(t_sim - t_sim0, 3), "total": round(t_sim - t0, 3)}
+    return evaluation(
+        su, result, approaches, seed, dynamics=dynamics, devices=devices_mod.describe(mesh), timing_s=timing
     )
 
 
@@ -309,4 +352,14 @@ def _as_input_error(e: ValueError, envs, labels) -> InputError:
     return InputError(msg)
 
 
-__all__ = ["DEFAULT_TRAJECTORIES", "INTERACTIONS", "Evaluation", "Setup", "evaluate", "setup", "training_data"]
+__all__ = [
+    "DEFAULT_TRAJECTORIES",
+    "INTERACTIONS",
+    "Evaluation",
+    "Setup",
+    "evaluate",
+    "evaluation",
+    "run_loop",
+    "setup",
+    "training_data",
+]

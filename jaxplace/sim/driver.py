@@ -3,7 +3,8 @@
 ``simulate`` groups trajectories (a ``sampling.Trajectories``) by environment and
 steps ``chunk // E`` trajectories of every environment at once per compiled call
 (``loop.simulate_worlds``; groups padded by repeating a trajectory, whose copies are
-dropped), so one compilation serves the whole run; ``simulate_trace`` runs one
+dropped), so one compilation serves the whole run; with several devices, each call's
+trajectories are sharded over them (``jaxplace.devices``); ``simulate_trace`` runs one
 trajectory with its full record. Both take the settings as a ``settings.Protocol``
 and fit the motion loops' static bounds to the data (``settings.loop_bounds``).
 """
@@ -17,6 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxplace import devices as devices_mod
 from jaxplace.planner import Model, default_model
 from jaxplace.sim import policies as policies_mod
 from jaxplace.sim.dynamics import KINEMATIC, Dynamics
@@ -26,10 +28,19 @@ from jaxplace.sim.settings import Protocol, SimStatic, loop_bounds
 from jaxplace.sim.world import World, env_world
 
 
-def trajectory_keys(seed: int, n: int) -> np.ndarray:
-    """Raw PRNG keys of trajectories ``0 .. n-1`` of ``seed`` ([n, 2] uint32)."""
+def trajectory_keys(seed: int, n: int, start: int = 0) -> np.ndarray:
+    """Raw PRNG keys of trajectories ``start .. start+n-1`` of ``seed`` ([n, 2] uint32)."""
     base = jax.random.PRNGKey(int(seed))
-    return np.asarray(jax.vmap(lambda i: jax.random.fold_in(base, i))(jnp.arange(n, dtype=jnp.uint32)))
+    idx = jnp.arange(start, start + n, dtype=jnp.uint32)
+    return np.asarray(jax.vmap(lambda i: jax.random.fold_in(base, i))(idx))
+
+
+def subset(trajectories, part: slice):
+    """The trajectories ``part`` of a ``sampling.Trajectories`` (their keys then need
+    ``start=part.start`` in ``simulate``)."""
+    return trajectories._replace(
+        **{f: np.asarray(getattr(trajectories, f))[part] for f in trajectories._fields if f != "seed"}
+    )
 
 
 def trajectory_arrays(trajectories, index: np.ndarray, keys: np.ndarray) -> TrajectoryArrays:
@@ -108,12 +119,17 @@ def simulate(
     dynamics: Dynamics = KINEMATIC,
     chunk: int = 128,
     progress: Callable[[int], None] | None = None,
+    devices: int | None = None,
+    start: int = 0,
 ) -> Result:
     """Every trajectory with every approach (module doc). Returns a ``Result`` of
     numpy arrays, metrics ``[N, A]`` in the order of ``approaches``;
     ``progress(n)`` is called after each compiled call with the number of
     trajectories done. ``seed`` (default the trajectories' seed) seeds the heading
-    noise."""
+    noise. ``devices``: how many local devices share each call (default all); the
+    results are the same for any number. ``start``: the trajectories are items
+    ``start, start + 1, ...`` of a larger set (``subset``): their noise follows their
+    index in it, so a set split over processes gives the results of the whole."""
     model = default_model() if model is None else model
     static = fitted_static(protocol, world, trajectories)
     params = protocol.planner.as_arrays()
@@ -122,20 +138,26 @@ def simulate(
     n_env = int(world.free.shape[0])  # a shape: no device-to-host copy
     check_trajectories(trajectories, n_env, static.dt)
     n = int(np.asarray(trajectories.env).shape[0])
-    keys = trajectory_keys(trajectories.seed if seed is None else seed, n)
+    keys = trajectory_keys(trajectories.seed if seed is None else seed, n, start)
     env = np.asarray(trajectories.env)
     present = np.unique(env)
     groups = [np.flatnonzero(env == e) for e in present]
     sub = world if len(present) == n_env else jax.tree_util.tree_map(lambda x: x[jnp.asarray(present)], world)
+    mesh = devices_mod.local_mesh(devices)
     largest = max(len(g) for g in groups)
     n_calls = int(math.ceil(largest / max(1, int(chunk) // len(present))))
-    per_env = int(math.ceil(largest / n_calls))  # balanced: as little padding as possible
+    per_env = devices_mod.padded_size(math.ceil(largest / n_calls), mesh)  # balanced, a multiple of the devices
+    n_calls = int(math.ceil(largest / per_env))
+    if mesh.size > 1:
+        params, sim, model, sub = devices_mod.replicate((params, sim, model, sub), mesh)
     out = None  # per leaf: [n, ...], filled chunk by chunk (vectorised scatter, no per-trajectory loop)
     for c in range(n_calls):
         parts = [g[c * per_env : (c + 1) * per_env] for g in groups]
         idx = np.stack([np.concatenate([p, np.full(per_env - len(p), g[0])]) for p, g in zip(parts, groups)])
         trajs = trajectory_arrays(trajectories, idx.reshape(-1), keys)
         trajs = jax.tree_util.tree_map(lambda x: x.reshape((len(present), per_env) + x.shape[1:]), trajs)
+        if mesh.size > 1:
+            trajs = devices_mod.shard(trajs, mesh, axis=1)
         res = simulate_worlds(params, sim, model, sub, trajs, None, static=static, policies=pol, dynamics=dynamics)
         res = jax.tree_util.tree_map(np.asarray, res)
         if out is None:
@@ -191,6 +213,7 @@ __all__ = [
     "fitted_static",
     "simulate",
     "simulate_trace",
+    "subset",
     "trajectory_arrays",
     "trajectory_keys",
 ]

@@ -1,0 +1,108 @@
+"""Data parallelism (``jaxplace.devices``): the batch axis sharded over several local
+devices, and a run split over several processes, give exactly the results of one
+device and one process.
+
+The CPU is split into 4 host devices (``--xla_force_host_platform_device_count``),
+which must happen before JAX starts, so every run here is a subprocess.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from test_sim import WAYPOINTS, corridor_env, flat_env  # noqa: I001  (tests/ is on sys.path)
+
+ROOT = Path(__file__).resolve().parents[1]
+ARGS = ["--trajectories", "7", "--seed", "2", "--set", "max_time=60", "--chunk", "4", "--quiet"]
+
+
+def env(devices: int = 4, **extra) -> dict:
+    e = dict(os.environ)
+    e["XLA_FLAGS"] = f"--xla_force_host_platform_device_count={devices}"
+    e["JAX_PLATFORMS"] = "cpu"
+    e["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT), e.get("PYTHONPATH", "")) if p)
+    e.update(extra)
+    return e
+
+
+def evaluate(envs: Path, out: Path, *flags, environ=None) -> subprocess.CompletedProcess:
+    cmd = [sys.executable, "-m", "jaxplace.cli", "evaluate", "--envs", str(envs), "--out", str(out), *ARGS, *flags]
+    return subprocess.run(cmd, env=environ or env(), capture_output=True, text=True, timeout=600)
+
+
+@pytest.fixture(scope="module")
+def envs(tmp_path_factory) -> Path:
+    d = tmp_path_factory.mktemp("envs")
+    for name, e, wp in (("a_corridor", corridor_env(), WAYPOINTS[0]), ("b_flat", flat_env(), WAYPOINTS[1])):
+        obj = e.to_json()
+        obj["waypoints"] = np.asarray(wp).tolist()
+        (d / f"{name}.json").write_text(json.dumps(obj))
+    return d
+
+
+@pytest.fixture(scope="module")
+def one_device(envs, tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("one") / "out"
+    r = evaluate(envs, out, "--devices", "1")
+    assert r.returncode == 0, r.stderr
+    return out
+
+
+def test_sharded_evaluation_equals_one_device(envs, one_device, tmp_path):
+    """3 devices for 7 trajectories (a batch that does not divide: padded, unpadded)."""
+    out = tmp_path / "out"
+    r = evaluate(envs, out, "--devices", "3")
+    assert r.returncode == 0, r.stderr
+    for name in ("per_trajectory.csv", "table1.csv"):
+        assert (out / name).read_text() == (one_device / name).read_text()
+    record = json.loads((out / "table1.json").read_text())
+    assert len(record["devices"]) == 3 and record["processes"] == 1
+    assert len(json.loads((one_device / "table1.json").read_text())["devices"]) == 1
+
+
+def test_too_many_devices_is_an_input_error(envs, tmp_path):
+    r = evaluate(envs, tmp_path / "out", "--devices", "9")
+    assert r.returncode == 2 and "--devices" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "out").exists()
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_two_processes_on_loopback_merge_to_the_one_process_output(envs, one_device, tmp_path):
+    out = tmp_path / "out"
+    port = free_port()
+    procs = []
+    for i in (1, 0):
+        environ = env(1, JAX_COORDINATOR_ADDRESS=f"127.0.0.1:{port}", JAX_NUM_PROCESSES="2", JAX_PROCESS_ID=str(i))
+        cmd = [sys.executable, "-m", "jaxplace.cli", "evaluate", "--envs", str(envs), "--out", str(out), *ARGS]
+        procs.append(subprocess.Popen(cmd, env=environ, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))
+    for p in procs:
+        _, err = p.communicate(timeout=600)
+        assert p.returncode == 0, err
+    for name in ("per_trajectory.csv", "table1.csv"):
+        assert (out / name).read_text() == (one_device / name).read_text()
+    assert json.loads((out / "table1.json").read_text())["processes"] == 2
+    assert not Path(f"{out}.shards").exists()
+
+
+def test_process_slices_cover_every_item_once():
+    from jaxplace.devices import Processes, process_slice
+
+    for n in (0, 1, 7, 8, 100):
+        for count in (1, 2, 3, 8):
+            parts = [process_slice(n, Processes(i, count)) for i in range(count)]
+            covered = [i for p in parts for i in range(n)[p]]
+            assert covered == list(range(n))
+            sizes = [p.stop - p.start for p in parts]
+            assert max(sizes) - min(sizes) <= 1
