@@ -4,6 +4,7 @@
 ``jaxplace.scenario``) in one batched call; JSON ``{"results": [...]}`` to OUT or
 stdout. ``jaxplace demo [--out PNG]``: the built-in demo figure. ``jaxplace evaluate``:
 the closed-loop comparison of the paper's Table I (``jaxplace.evaluation``).
+``jaxplace convert-log``: an object-use log as a trajectory file.
 
 Bad input prints one line ``jaxplace: error: ...`` on stderr and exits with status
 2, without a traceback and without leaving an output file. The command prints
@@ -59,6 +60,9 @@ def build_parser() -> argparse.ArgumentParser:
     from jaxplace.evaluation.cli import add_parser as add_evaluate
 
     add_evaluate(sub)  # it sets its own ``func``
+    from jaxplace.evaluation.convert_log import add_parser as add_convert_log
+
+    add_convert_log(sub)
     return parser
 
 

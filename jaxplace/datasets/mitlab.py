@@ -20,13 +20,19 @@ line number.
   consecutive repeats of a class merged.
 - Week split: week 1 = instances dated within 7 days of the first date (3/27-4/2/2003),
   week 2 = the rest (4/3-4/11/2003). ``I`` is learned on week 1 only.
-- ``interaction_model()``: ``I`` learned from week 1 with ``learn_interaction``.
-- ``training_sequences()``: week 1's class sequences of at least 2 classes, the
-  training data of the real-home evaluation.
-- ``recorded_trajectories(env, dwell_min, dwell_max)``: week 2's instances as
-  recorded trajectories (``formats.trajectories.Recorded``) on ``mitlab1`` (objects
-  through the environment's ``sensor_ids``), replayed by ``sim.sampling.replay`` like
-  any user's recorded data.
+- The replay goes through the general path of a user's own data: ``trajectory_file``
+  writes week 2's instances as a trajectory file (the JSON structure of
+  ``formats.trajectories``: objects through the environment's ``sensor_ids``, uses
+  of one cell merged, dwells clipped to ``[dwell_min, dwell_max]``), and
+  ``training_file`` week 1's as the training file (every sensor use, as recorded);
+  both are read back by ``formats.trajectories.parse_trajectories`` like any user's
+  file (``jaxplace evaluate --trajectories real`` is ``--trajectories FILE`` with the
+  first and ``--train FILE`` with the second).
+- ``training_sequences()``: the training file's class sequences
+  (``formats.trajectories.class_sequences``: repeats merged, at least 2 classes);
+  ``interaction_model()``: ``I`` learned from them with ``learn_interaction``.
+- ``recorded_trajectories(env, dwell_min, dwell_max)``: the trajectory file read back
+  (``formats.trajectories.Recorded``), replayed by ``sim.sampling.replay``.
 """
 
 from __future__ import annotations
@@ -192,8 +198,7 @@ def instances(data=None) -> list[Instance]:
 
 def interaction_model(data=None, alpha: float = 1.0) -> np.ndarray:
     """``I`` [17, 17] learned from subject 1's first week (``learn_interaction``)."""
-    week1, _ = split_weeks(instances(data))
-    return learn_interaction(class_sequences(week1), alpha)
+    return learn_interaction(training_sequences(data), alpha)
 
 
 def compare_interaction(a: np.ndarray, b: np.ndarray, top: int = 5) -> dict:
@@ -215,9 +220,17 @@ def compare_interaction(a: np.ndarray, b: np.ndarray, top: int = 5) -> dict:
 
 
 def training_sequences(data=None) -> list[list[str]]:
-    """Week 1's class sequences with at least 2 classes (the real home's training data)."""
-    week1, _ = split_weeks(instances(data))
-    return [seq for seq in class_sequences(week1) if len(seq) >= 2]
+    """Week 1's class sequences with at least 2 classes (the real home's training
+    data): ``training_file`` read back by ``formats.trajectories.parse_trajectories``
+    and turned into classes by ``formats.trajectories.class_sequences``, as a user's
+    ``--train`` file is."""
+    from jaxplace.errors import Where
+    from jaxplace.formats.trajectories import class_sequences as recorded_classes
+    from jaxplace.formats.trajectories import parse_trajectories
+
+    env = _mitlab1(None)
+    recorded = parse_trajectories(training_file(env, 1, data), [env], Where(file=TRAJECTORY_LABEL.format(week=1)))
+    return recorded_classes(recorded, [env])
 
 
 # --------------------------------------------------------------------------- replay
@@ -240,12 +253,25 @@ class Replay(NamedTuple):
     dwell: list[float]
 
 
+def _clip(x: float, low: float | None, high: float | None) -> float:
+    if low is not None:
+        x = max(x, low)
+    if high is not None:
+        x = min(x, high)
+    return float(x)
+
+
 def replay_objects(
-    inst: Instance, sensor_to_object: dict[str, int], cells: np.ndarray, dwell_min: float, dwell_max: float
+    inst: Instance,
+    sensor_to_object: dict[str, int],
+    cells: np.ndarray,
+    dwell_min: float | None,
+    dwell_max: float | None,
 ) -> Replay:
     """The instance's object chain: mapped sensors in activation order, consecutive uses
     of the same cell merged (dwell from the first activation to the last deactivation),
-    dwell = deactivation - activation clipped to ``[dwell_min, dwell_max]``."""
+    dwell = deactivation - activation clipped to ``[dwell_min, dwell_max]`` (a bound
+    that is ``None`` does not clip)."""
     objs: list[int] = []
     span: list[list[float]] = []
     for s, a, e in zip(inst.sensors, inst.activation, inst.deactivation):
@@ -257,39 +283,106 @@ def replay_objects(
             continue
         objs.append(o)
         span.append([a, e])
-    dwell = [float(np.clip(e - a, dwell_min, dwell_max)) for a, e in span]
+    dwell = [_clip(e - a, dwell_min, dwell_max) for a, e in span]
     return Replay(objs, dwell)
+
+
+def uses(inst: Instance, sensor_to_object: dict[str, int]) -> Replay:
+    """Every use of a mapped sensor in activation order, as recorded: dwell =
+    deactivation - activation, nothing merged or clipped."""
+    pairs = [
+        (sensor_to_object[s], float(e - a))
+        for s, a, e in zip(inst.sensors, inst.activation, inst.deactivation)
+        if s in sensor_to_object
+    ]
+    return Replay([o for o, _ in pairs], [d for _, d in pairs])
 
 
 #: The dwell clip of the replay, s: the simulation's sampled dwell range.
 DWELL_CLIP = (5.0, 60.0)
+#: How the files written here are named in error messages.
+TRAJECTORY_LABEL = "<MIT PlaceLab subject 1, week {week}>"
+
+
+def _mitlab1(env):
+    if env is not None:
+        return env
+    from jaxplace.envs import load_builtin
+
+    return load_builtin("mitlab1")
+
+
+def _start(inst: Instance) -> str:
+    return f"{inst.date.isoformat()}T{_clock(inst.start)}"
+
+
+def trajectory_file(
+    env=None, week: int = 2, dwell_min: float | None = None, dwell_max: float | None = None, data=None
+) -> dict:
+    """Subject 1's week-``week`` instances as a trajectory file (the JSON structure of
+    ``formats.trajectories``) on ``env`` (default the shipped ``mitlab1``), in file
+    order: objects through the environment's ``sensor_ids``, consecutive uses of one
+    cell merged (``replay_objects``), dwells clipped to ``[dwell_min, dwell_max]``
+    where given (activation spans of reed switches, from a 2 s cabinet opening to a
+    door left open), ``start`` the instance's start; instances with fewer than 2
+    objects are left out."""
+    from jaxplace.formats.trajectories import Recorded, to_json
+
+    env = _mitlab1(env)
+    s2o = {s: i for i, s in enumerate(sensor_ids(env))}
+    recorded = []
+    for inst in split_weeks(instances(data))[week - 1]:
+        r = replay_objects(inst, s2o, env.obj_cell, dwell_min, dwell_max)
+        if len(r.objects) >= 2:
+            recorded.append(Recorded(0, tuple(r.objects), tuple(r.dwell), _start(inst)))
+    clip = "not clipped" if dwell_min is None and dwell_max is None else f"clipped to [{dwell_min}, {dwell_max}] s"
+    return to_json(
+        recorded,
+        [env],
+        source=f"MIT PlaceLab subject 1 (E. Munguia Tapia, Pervasive 2004), week {week}, "
+        f"uses of one cell merged, dwells {clip} (jaxplace.datasets.mitlab)",
+    )
+
+
+def training_file(env=None, week: int = 1, data=None) -> dict:
+    """Subject 1's week-``week`` instances as a trajectory file of every use of a
+    mapped sensor (``uses``: in activation order, nothing merged or clipped), the
+    instances with at least 2 such uses; their classes (``class_sequences``) are the
+    real home's training sequences."""
+    from jaxplace.formats.trajectories import Recorded, to_json
+
+    env = _mitlab1(env)
+    s2o = {s: i for i, s in enumerate(sensor_ids(env))}
+    recorded = []
+    for inst in split_weeks(instances(data))[week - 1]:
+        r = uses(inst, s2o)
+        if len(r.objects) >= 2:
+            recorded.append(Recorded(0, tuple(r.objects), tuple(r.dwell), _start(inst)))
+    return to_json(
+        recorded,
+        [env],
+        source=f"MIT PlaceLab subject 1 (E. Munguia Tapia, Pervasive 2004), week {week}, every sensor use "
+        "(jaxplace.datasets.mitlab)",
+    )
 
 
 def recorded_trajectories(
     env,
-    dwell_min: float = DWELL_CLIP[0],
-    dwell_max: float = DWELL_CLIP[1],
+    dwell_min: float | None = DWELL_CLIP[0],
+    dwell_max: float | None = DWELL_CLIP[1],
     data=None,
     env_index: int = 0,
     week: int = 2,
 ):
-    """Subject 1's week-``week`` instances as recorded trajectories
-    (``formats.trajectories.Recorded``) on ``env`` (``mitlab1``), in file order
-    (``replay_objects``, dwells clipped to ``[dwell_min, dwell_max]``: activation
-    spans of reed switches, from a 2 s cabinet opening to a door left open); instances
-    with fewer than 2 mapped objects are dropped."""
-    from jaxplace.formats.trajectories import Recorded
+    """``trajectory_file`` read back by ``formats.trajectories.parse_trajectories``, as
+    any user's trajectory file is: ``Recorded`` trajectories on ``env`` (their ``env``
+    set to ``env_index``)."""
+    from jaxplace.errors import Where
+    from jaxplace.formats.trajectories import parse_trajectories
 
-    s2o = {s: i for i, s in enumerate(sensor_ids(env))}
-    chosen = split_weeks(instances(data))[week - 1]
-    out = []
-    for inst in chosen:
-        r = replay_objects(inst, s2o, env.obj_cell, dwell_min, dwell_max)
-        if len(r.objects) >= 2:
-            out.append(
-                Recorded(env_index, tuple(r.objects), tuple(r.dwell), f"{inst.date.isoformat()}T{_clock(inst.start)}")
-            )
-    return out
+    obj = trajectory_file(env, week, dwell_min, dwell_max, data)
+    recorded = parse_trajectories(obj, [env], Where(file=TRAJECTORY_LABEL.format(week=week)))
+    return [r._replace(env=env_index) for r in recorded]
 
 
 def _clock(seconds: float) -> str:
@@ -325,6 +418,7 @@ __all__ = [
     "DWELL_CLIP",
     "DEFAULT_DATA",
     "Instance",
+    "TRAJECTORY_LABEL",
     "class_map",
     "class_sequence",
     "class_sequences",
@@ -338,5 +432,8 @@ __all__ = [
     "replay_report",
     "sensor_ids",
     "split_weeks",
+    "trajectory_file",
+    "training_file",
     "training_sequences",
+    "uses",
 ]

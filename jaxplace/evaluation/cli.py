@@ -5,8 +5,14 @@ Writes, into ``--out`` (default ``results/``), as one set (``formats.files.write
 * ``table1.md`` / ``table1.csv``: per approach mean and std of every metric, and a
   paired t-test (t, p) of jaxplace against each other approach per metric;
 * ``table1.json``: the same plus every setting and seed used;
-* ``per_trajectory.csv``: one row per trajectory and approach with every metric, so
-  anyone can redo the statistics.
+* ``per_trajectory.csv``: one row per trajectory and approach with every metric (and
+  the ``start`` of a recorded trajectory), so anyone can redo the statistics.
+
+Test trajectories are sampled (``--trajectories N``) or recorded: a trajectory file
+(``--trajectories FILE``, README "Your own data") or MIT PlaceLab subject 1's second
+week (``--trajectories real``). ``--train FILE`` gives the sequences ``I`` and the
+Q-learning baseline learn from, ``--interaction FILE`` a 17x17 ``I`` instead
+(``evaluation.inputs.data``).
 
 Bad input (an environment file with no free cell, objects unreachable from each
 other, an unknown class, too few objects for a trajectory of two, a nonsense flag
@@ -20,7 +26,7 @@ import argparse
 import os
 import sys
 
-from jaxplace.evaluation.pipeline import DEFAULT_TRAJECTORIES, INTERACTIONS
+from jaxplace.evaluation.pipeline import DEFAULT_TRAJECTORIES
 
 PROG = "jaxplace"
 EXIT_USAGE = 2
@@ -48,9 +54,12 @@ def seed(text: str) -> int:
 
 
 def trajectories(text: str):
-    """``--trajectories``: a positive count, or ``real`` (recorded sequences replayed)."""
-    if text == "real":
-        return "real"
+    """``--trajectories``: a positive count (text that is a whole number), ``real`` or
+    a trajectory file (any other text; ``./60`` for a file named like a number)."""
+    try:
+        int(text)
+    except ValueError:
+        return text
     return positive_int(text)
 
 
@@ -59,17 +68,27 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
         "--trajectories",
         type=trajectories,
         default=DEFAULT_TRAJECTORIES,
-        metavar="N|real",
-        help=f"number of test trajectories (default {DEFAULT_TRAJECTORIES}, as in the paper), or 'real': "
-        "MIT PlaceLab subject 1's second-week activity instances replayed (with --envs mitlab1)",
+        metavar="N|real|FILE",
+        help=f"test trajectories: how many to sample (default {DEFAULT_TRAJECTORIES}, as in the paper); 'real': "
+        "MIT PlaceLab subject 1's second-week activity instances replayed (with --envs mitlab1); or a trajectory "
+        "file (JSON, or CSV if it ends in .csv) of recorded object uses replayed as recorded (README 'Your own "
+        "data'; see --set record_dwell_min/record_dwell_max to clip its dwells)",
+    )
+    p.add_argument(
+        "--train",
+        default=None,
+        metavar="FILE|generated|mitlab1",
+        help="the sequences the interaction model I and the Q-learning baseline learn from: a trajectory file "
+        "(the classes of its objects), 'generated' (128 sequences of the routine model; the default) or 'mitlab1' "
+        "(subject 1's first week; the default with --trajectories real)",
     )
     p.add_argument(
         "--interaction",
-        choices=INTERACTIONS,
         default=None,
-        help="prior knowledge: 'generated' (learned from 128 sequences of the routine model; default for "
-        "generated trajectories) or 'mitlab1' (learned from subject 1's first week; default with "
-        "--trajectories real). Q-learning trains on the same sequences.",
+        metavar="FILE|generated|mitlab1",
+        help="the interaction model I: a JSON file holding a 17x17 matrix as in scenario files "
+        '({"classes": [...], "matrix": [[...]]}), used instead of learning I (Q-learning still learns from '
+        "--train); or a name, the same as --train NAME",
     )
     p.add_argument("--seed", type=seed, default=0, help="seed of training data, trajectories and noise (default 0)")
     p.add_argument(
@@ -120,13 +139,15 @@ def run(args) -> int:
         check_output_dir(args.out, OUTPUT_FILES)
         envs, labels = inputs.environments(args.envs)
         protocol = inputs.protocol(values, envs)
+        data = inputs.data(args.trajectories, args.train, args.interaction, envs, protocol, args.seed)
         ev = evaluate(
             list(zip(envs, labels)),
-            args.trajectories,
+            data.trajectories,
             args.seed,
             approaches,
             protocol=protocol,
-            training=args.interaction,
+            training=data.training,
+            interaction=data.interaction,
             chunk=args.chunk,
             progress=not args.quiet,
         )

@@ -1,18 +1,39 @@
-"""Checked inputs of an evaluation: environments, approaches and ``--set`` settings.
+"""Checked inputs of an evaluation: environments, approaches, ``--set`` settings,
+and the data: test trajectories, training sequences and the interaction model.
 
 Every check raises ``errors.InputError`` naming the file (or flag) and the field,
 before anything is compiled or simulated.
+
+``data(trajectories, train, interaction, envs, protocol, seed)`` resolves
+``--trajectories N|real|FILE``, ``--train FILE|NAME`` and ``--interaction
+FILE|NAME`` into what ``pipeline.setup`` takes (``Data``); any command that
+evaluates (``evaluate``, tuning) resolves its data through it:
+
+* ``--trajectories``: a count to sample; ``real``: MIT PlaceLab subject 1's second
+  week (``datasets.mitlab.trajectory_file``, dwells clipped to ``[dwell_min,
+  dwell_max]``), read by the same parser as a user's file; or a trajectory file
+  (``formats.trajectories``);
+* ``--train``: the sequences ``I`` and the Q-learning baseline learn from: a
+  trajectory file (its objects' classes, ``formats.trajectories.class_sequences``)
+  or a name of ``INTERACTIONS`` (default ``mitlab1`` with ``real`` trajectories,
+  else ``generated``);
+* ``--interaction``: a file holding a 17x17 ``I`` (the ``interaction_model`` object
+  of scenario files, ``formats.scenario.parse_interaction_model``) used instead of
+  learning it, or a name of ``INTERACTIONS`` (the same as ``--train NAME``).
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
 from jaxplace import grid
 from jaxplace.errors import InputError
 from jaxplace.formats.environment import Environment, load_environment, waypoints_of
+from jaxplace.formats.trajectories import Recorded
 from jaxplace.sim import settings as settings_mod
 from jaxplace.sim.policies import APPROACHES, POLICIES
 from jaxplace.sim.settings import Protocol
@@ -152,4 +173,196 @@ def interaction_matrix(value, where: str = "--interaction") -> np.ndarray:
         raise InputError(str(e), field=where) from None
 
 
-__all__ = ["approaches", "check_env", "environments", "interaction_matrix", "load_envs", "overrides", "protocol"]
+# --------------------------------------------------------------------------- data
+
+#: Named sources of training sequences (``--train``, ``--interaction``).
+INTERACTIONS = ("generated", "mitlab1")
+
+
+class Recordings(NamedTuple):
+    """Recorded test trajectories and where they came from."""
+
+    trajectories: tuple  # formats.trajectories.Recorded
+    source: str  # a description (a file, a dataset)
+    training: str = "generated"  # the training sequences that go with them by default
+
+
+class Training(NamedTuple):
+    """The class sequences ``I`` and the Q-learning baseline learn from."""
+
+    sequences: list  # lists of class names
+    source: str  # a description
+    name: str  # "generated", "mitlab1", "file" or "sequences" (given by the caller)
+
+
+class Interaction(NamedTuple):
+    """A given interaction model ``I`` (instead of learning it)."""
+
+    matrix: np.ndarray  # float64 [17, 17]
+    source: str  # "given" (by the caller) or "file PATH"
+
+
+class Data(NamedTuple):
+    """What ``pipeline.setup`` takes besides the environments and settings."""
+
+    trajectories: int | Recordings  # how many to sample, or recorded ones
+    training: Training
+    interaction: Interaction | None  # None: learned from ``training``
+
+
+def _path(spec, flag: str, what: str) -> Path:
+    p = Path(spec)
+    if not p.is_file():
+        reason = "it is a folder" if p.is_dir() else "no such file"
+        raise InputError(f"{what}: {reason}", file=str(spec), field=flag)
+    return p
+
+
+def recordings(spec, envs: Sequence[Environment], protocol: Protocol) -> Recordings:
+    """``--trajectories real|FILE`` (module doc) as ``Recordings`` on ``envs``; a
+    ``Recordings`` or a list of ``Recorded`` is returned checked against ``envs``."""
+    from jaxplace.errors import Where
+    from jaxplace.formats.trajectories import load_trajectories, parse_trajectories
+
+    if isinstance(spec, Recordings):
+        check_recorded(spec.trajectories, envs, spec.source)
+        return spec
+    if not isinstance(spec, (str, Path)):
+        rec = tuple(spec)
+        check_recorded(rec, envs, "<recorded trajectories>")
+        return Recordings(rec, f"{len(rec)} recorded trajectories given by the caller")
+    if spec == "real":
+        from jaxplace.datasets import mitlab
+
+        s = protocol.sampling
+        label = mitlab.TRAJECTORY_LABEL.format(week=2)
+        rec = parse_trajectories(mitlab.trajectory_file(None, 2, s.dwell_min, s.dwell_max), envs, Where(file=label))
+        return Recordings(
+            tuple(rec),
+            f"MIT PlaceLab subject 1, second week (datasets.mitlab.trajectory_file, dwells clipped to "
+            f"[dwell_min, dwell_max] = [{s.dwell_min:g}, {s.dwell_max:g}] s)",
+            "mitlab1",
+        )
+    path = _path(spec, "--trajectories", "not a count, 'real' or a trajectory file")
+    return Recordings(tuple(load_trajectories(path, envs)), f"trajectory file {str(path)!r}")
+
+
+def check_recorded(recorded, envs: Sequence[Environment], label: str) -> None:
+    """Recorded trajectories given in Python: environment and object indices in range,
+    at least 2 objects, one finite dwell >= 0 per object."""
+    for i, r in enumerate(recorded):
+        where = f"trajectories[{i}]"
+        if not isinstance(r, Recorded):
+            raise InputError(
+                f"must be a formats.trajectories.Recorded, got {type(r).__name__}", file=label, field=where
+            )
+        if not 0 <= r.env < len(envs):
+            raise InputError(f"environment index {r.env} out of range ({len(envs)} given)", file=label, field=where)
+        k = envs[r.env].num_objects
+        if len(r.objects) < 2 or len(r.dwell) != len(r.objects):
+            raise InputError("needs at least 2 objects and one dwell per object", file=label, field=where)
+        if any(not 0 <= o < k for o in r.objects):
+            raise InputError(f"an object index is out of range (environment has {k})", file=label, field=where)
+        if not all(np.isfinite(d) and d >= 0 for d in r.dwell):
+            raise InputError("every dwell must be finite and >= 0", file=label, field=where)
+
+
+def training(spec, envs: Sequence[Environment], seed: int, flag: str = "--train") -> Training:
+    """``--train FILE|NAME`` (module doc) as ``Training``; class sequences (lists of
+    class names) are taken as given."""
+    from jaxplace.formats.trajectories import class_sequences, load_trajectories
+
+    if isinstance(spec, Training):
+        return spec
+    if spec is None or spec in INTERACTIONS:
+        return named_training(spec or "generated", seed)
+    if not isinstance(spec, (str, Path)):
+        return Training([list(s) for s in spec], "given by the caller", "sequences")
+    path = _path(spec, flag, f"not a training file or one of {', '.join(INTERACTIONS)}")
+    seqs = class_sequences(load_trajectories(path, envs), envs)
+    return Training(seqs, f"the classes of trajectory file {str(path)!r}", "file")
+
+
+def named_training(name: str, seed: int) -> Training:
+    """The training sequences of a name of ``INTERACTIONS``."""
+    if name == "mitlab1":
+        from jaxplace.datasets import mitlab
+
+        return Training(mitlab.training_sequences(), "MIT PlaceLab subject 1, first week (datasets.mitlab)", "mitlab1")
+    if name == "generated":
+        from jaxplace.sim.routines import training_sequences
+
+        return Training(
+            training_sequences(seed), f"routines.training_sequences({seed}) (stream 'training')", "generated"
+        )
+    raise InputError(f"unknown training sequences {name!r} (known: {', '.join(INTERACTIONS)})", field="--train")
+
+
+def interaction_file(path) -> np.ndarray:
+    """A file holding ``I`` as the ``interaction_model`` object of scenario files
+    (``{"classes": [17 names], "matrix": [17 rows of 17]}``), checked."""
+    from jaxplace.errors import Where
+    from jaxplace.formats.jsonio import read_json
+    from jaxplace.formats.scenario import parse_interaction_model
+
+    return parse_interaction_model(read_json(path), Where(file=str(path)))
+
+
+def data(
+    trajectories,
+    train=None,
+    interaction=None,
+    envs: Sequence[Environment] = (),
+    protocol: Protocol = Protocol(),
+    seed: int = 0,
+) -> Data:
+    """``--trajectories``, ``--train`` and ``--interaction`` (module doc) resolved and
+    checked against ``envs``. ``trajectories``: a count, ``"real"``, a path, a
+    ``Recordings`` or a list of ``Recorded``; ``train``: a path, a name, a
+    ``Training`` or class sequences; ``interaction``: a path, a name, an
+    ``Interaction`` or a 17x17 matrix."""
+    if isinstance(trajectories, (int, np.integer)) and not isinstance(trajectories, bool):
+        if trajectories < 1:
+            raise InputError(f"must be at least 1, got {trajectories}", field="--trajectories")
+        trajs = int(trajectories)
+    else:
+        trajs = recordings(trajectories, envs, protocol)
+    given = None
+    if isinstance(interaction, Interaction):
+        given = interaction
+    elif isinstance(interaction, str) and interaction in INTERACTIONS:
+        if train is not None:
+            raise InputError(
+                f"{interaction!r} names training sequences, as --train does: give one of them", field="--interaction"
+            )
+        train = interaction
+    elif isinstance(interaction, (str, Path)):
+        path = _path(interaction, "--interaction", f"not an interaction file or one of {', '.join(INTERACTIONS)}")
+        given = Interaction(interaction_file(path), f"file {str(path)!r}")
+    elif interaction is not None:
+        given = Interaction(interaction_matrix(interaction), "given")
+    if train is None and isinstance(trajs, Recordings):
+        train = trajs.training
+    return Data(trajs, training(train, envs, seed), given)
+
+
+__all__ = [
+    "INTERACTIONS",
+    "Data",
+    "Interaction",
+    "Recordings",
+    "Training",
+    "approaches",
+    "check_env",
+    "check_recorded",
+    "data",
+    "environments",
+    "interaction_file",
+    "interaction_matrix",
+    "load_envs",
+    "named_training",
+    "overrides",
+    "protocol",
+    "recordings",
+    "training",
+]

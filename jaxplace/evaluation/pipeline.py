@@ -1,10 +1,11 @@
 """The evaluation pipeline: environments, training data and settings in, Table I's
 metrics per trajectory and approach out, nothing written (``evaluate``).
 
-Stages, one per line of ``evaluate``: check the environments -> training sequences
-and the interaction model ``I`` -> the world's tables -> the Q-learning baseline's
-goal values -> test trajectories (sampled, or recorded and replayed) -> the closed
-loop -> summaries and the record of every setting and seed.
+Stages, one per line of ``evaluate``: check the environments -> the data
+(``inputs.data``: test trajectories, training sequences, the interaction model
+``I``) -> the world's tables -> the Q-learning baseline's goal values -> test
+trajectories (sampled, or recorded and replayed) -> the closed loop -> summaries
+and the record of every setting and seed.
 
 Defaults reproduce the paper's protocol (IV-A): the 8 built-in homes, ``I`` learned
 from 128 training sequences of the routine model, 540 test trajectories, the six
@@ -14,7 +15,6 @@ approaches of SPEC 11, the settings of ``jaxplace.sim.settings``.
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
 from typing import NamedTuple
 
 import numpy as np
@@ -26,8 +26,8 @@ from jaxplace.sim.dynamics import KINEMATIC, Dynamics
 from jaxplace.sim.settings import Protocol
 
 DEFAULT_TRAJECTORIES = 540
-#: Named sources of training sequences (``--interaction``).
-INTERACTIONS = ("generated", "mitlab1")
+#: Named sources of training sequences (``--train``, ``--interaction``).
+INTERACTIONS = inputs.INTERACTIONS
 
 
 class Evaluation(NamedTuple):
@@ -43,19 +43,13 @@ class Evaluation(NamedTuple):
     model: object  # planner.Model (I learned from the training sequences)
     protocol: Protocol
     approaches: tuple
+    starts: tuple = ()  # per trajectory: when the recorded one began (ISO time) or None
 
 
 def training_data(source: str | None, seed: int) -> tuple[list[list[str]], str]:
     """Class sequences by name (``INTERACTIONS``) and a description of them."""
-    if source == "mitlab1":
-        from jaxplace.datasets import mitlab
-
-        return mitlab.training_sequences(), "MIT PlaceLab subject 1, first week (datasets.mitlab)"
-    if source == "generated":
-        from jaxplace.sim.routines import training_sequences
-
-        return training_sequences(seed), f"routines.training_sequences({seed}) (stream 'training')"
-    raise InputError(f"unknown interaction model {source!r} (known: {', '.join(INTERACTIONS)})", field="--interaction")
+    t = inputs.named_training(source or "generated", seed)
+    return t.sequences, t.source
 
 
 class Setup(NamedTuple):
@@ -68,22 +62,24 @@ class Setup(NamedTuple):
     tables: list  # sim.world.HostTables per environment
     training: list  # class sequences I and the Q-learning baseline learn from
     training_source: str
-    interaction_source: str  # "generated", "mitlab1", "given" (a matrix) or "sequences"
+    interaction_source: str  # "generated", "mitlab1", "file", "sequences" (learned from them) or "given" (a matrix)
     interaction: np.ndarray  # I, float64 [17, 17]
     model: object  # planner.Model
     trajectories: object  # sim.sampling.Trajectories
     trajectory_source: str
     timing_s: dict
+    starts: tuple = ()  # per trajectory: when the recorded one began (ISO time) or None
+    recorded: dict | None = None  # recorded trajectories: counts of what the replay changed (table1.json)
 
 
 def setup(
     envs=None,
-    trajectories: int | str = DEFAULT_TRAJECTORIES,
+    trajectories=DEFAULT_TRAJECTORIES,
     seed: int = 0,
     *,
     protocol: Protocol | None = None,
-    training: str | Sequence[Sequence[str]] | None = None,
-    interaction: np.ndarray | None = None,
+    training=None,
+    interaction=None,
 ) -> Setup:
     """The stages of an evaluation before the closed loop (arguments as ``evaluate``):
     checked environments, training sequences and ``I``, the world's tables, the
@@ -98,20 +94,12 @@ def setup(
     t0 = time.perf_counter()
     env_list, labels = inputs.environments(envs)
     protocol = inputs.protocol(None, env_list) if protocol is None else protocol
-    real = trajectories == "real"
-    if real and len(env_list) != 1:
-        raise InputError(
-            "--trajectories real replays subject 1 on one environment: give --envs mitlab1", field="--envs"
-        )
-    if training is None or isinstance(training, str):
-        source = training or ("mitlab1" if real else "generated")
-        training_seqs, training_source = training_data(source, seed)
+    data = inputs.data(trajectories, training, interaction, env_list, protocol, seed)
+    training_seqs, training_source = data.training.sequences, data.training.source
+    if data.interaction is None:
+        source, i_matrix = data.training.name, learn_interaction(training_seqs)
     else:
-        source, training_seqs, training_source = "sequences", [list(s) for s in training], "given by the caller"
-    if interaction is None:
-        i_matrix = learn_interaction(training_seqs)
-    else:
-        source, i_matrix = "given", inputs.interaction_matrix(interaction)
+        source, i_matrix = ("given" if data.interaction.source == "given" else "file"), data.interaction.matrix
     model = make_model(i_matrix)
     t_setup = time.perf_counter()
     world, _ = build_world(env_list, field_config=protocol.fields)
@@ -125,7 +113,7 @@ def setup(
     world = with_goal_values(world, [q.values for q in qms], [q.log_prior for q in qms])
     t_q = time.perf_counter()
     try:
-        trajs, trajectory_source = _trajectories(trajectories, env_list, tables, seed, protocol)
+        trajs, trajectory_source, starts, recorded = _trajectories(data.trajectories, env_list, tables, seed, protocol)
     except ValueError as e:
         raise _as_input_error(e, env_list, labels) from None
     n_obj = trajs.num_objects
@@ -152,18 +140,20 @@ def setup(
         trajs,
         trajectory_source,
         timing,
+        starts,
+        recorded,
     )
 
 
 def evaluate(
     envs=None,
-    trajectories: int | str = DEFAULT_TRAJECTORIES,
+    trajectories=DEFAULT_TRAJECTORIES,
     seed: int = 0,
     approaches: tuple[str, ...] | None = None,
     *,
     protocol: Protocol | None = None,
-    training: str | Sequence[Sequence[str]] | None = None,
-    interaction: np.ndarray | None = None,
+    training=None,
+    interaction=None,
     dynamics: Dynamics = KINEMATIC,
     chunk: int = 128,
     progress: bool = False,
@@ -172,12 +162,16 @@ def evaluate(
 
     ``envs``: an ``--envs`` spec (folder, names, files; default the 8 built-in
     homes) or a list of ``Environment``s (or of ``(environment, label)`` pairs).
-    ``trajectories``: how many to sample, or ``"real"``: MIT PlaceLab subject 1's
-    second week replayed (on ``mitlab1``). ``training``: the class sequences ``I``
-    and the Q-learning baseline learn from, or a name of ``INTERACTIONS`` (default
-    ``"mitlab1"`` for real trajectories, else ``"generated"``). ``interaction``: a
-    17x17 ``I`` to use instead of learning it. ``protocol``: every setting (default
-    ``settings.protocol()``).
+    ``trajectories``: how many to sample; recorded trajectories to replay (a list of
+    ``formats.trajectories.Recorded`` on ``envs``, an ``inputs.Recordings``, or the
+    path of a trajectory file); or ``"real"``: MIT PlaceLab subject 1's second week
+    (on the environment named ``mitlab1``). ``training``: the class sequences ``I``
+    and the Q-learning baseline learn from, a trajectory file (its objects' classes)
+    or a name of ``INTERACTIONS`` (default ``"mitlab1"`` for ``"real"``, else
+    ``"generated"``). ``interaction``: a 17x17 ``I`` (or the path of a file holding
+    one) to use instead of learning it. ``protocol``: every setting (default
+    ``settings.protocol()``). ``inputs.data`` resolves the command line's
+    ``--trajectories``/``--train``/``--interaction`` into these arguments.
     """
     import jax
 
@@ -256,7 +250,7 @@ def evaluate(
         "interaction": {
             "name": su.interaction_source,
             "learned_from": None
-            if su.interaction_source == "given"
+            if su.interaction_source in ("given", "file")
             else f"{len(su.training)} sequences: {su.training_source}",
             "alpha": 1.0,
             "matrix": np.round(su.interaction, 6).tolist(),
@@ -282,23 +276,49 @@ def evaluate(
         "results": summary,
         "paper_table1": PAPER_TABLE1,
     }
+    if su.recorded is not None:
+        record["recorded"] = su.recorded
     return Evaluation(
-        summary, result, trajs, record, [e.name for e in su.envs], su.envs, world, su.model, protocol, approaches
+        summary,
+        result,
+        trajs,
+        record,
+        [e.name for e in su.envs],
+        su.envs,
+        world,
+        su.model,
+        protocol,
+        approaches,
+        su.starts,
     )
 
 
 def _trajectories(spec, envs, tables, seed: int, protocol: Protocol):
-    """Test trajectories: ``spec`` sampled ones, or the recorded ones of ``"real"``."""
+    """Test trajectories: ``spec`` sampled ones, or recorded ones (``inputs.Recordings``)
+    replayed; with their sources, starts and (recorded) the counts of the replay."""
     from jaxplace.sim import sampling
 
-    if spec == "real":
-        from jaxplace.datasets import mitlab
-
-        recorded = mitlab.recorded_trajectories(envs[0], protocol.sampling.dwell_min, protocol.sampling.dwell_max)
-        trajs = sampling.replay(recorded, envs, seed, protocol.sampling, protocol.max_time, tables=tables)
-        return trajs, f"datasets.mitlab.recorded_trajectories (subject 1, second week), replayed with seed {seed}"
+    if isinstance(spec, inputs.Recordings):
+        s = protocol.sampling
+        recorded, counts = sampling.recorded_dwells(spec.trajectories, s, protocol.static.dt)
+        trajs = sampling.replay(recorded, envs, seed, s, protocol.max_time, tables=tables)
+        kept = trajs.num_objects
+        lengths = np.array([len(r.objects) for r in recorded])
+        summary = {
+            "source": spec.source,
+            "trajectories": len(recorded),
+            "record_dwell_min": s.record_dwell_min,
+            "record_dwell_max": s.record_dwell_max,
+            **counts,
+            "trajectories_cut": int((kept < lengths).sum()),
+            "objects_cut": int((lengths - kept).sum()),
+            "cut_rule": f"at most max_objects = {s.max_objects} objects and max_time - time_margin = "
+            f"{protocol.max_time - s.time_margin:g} s (never below 2 objects)",
+        }
+        starts = tuple(r.start for r in recorded)
+        return trajs, f"{spec.source}, replayed with seed {seed} (stream 'test')", starts, summary
     trajs = sampling.make_trajectories(envs, int(spec), seed, protocol.sampling, protocol.max_time, tables=tables)
-    return trajs, f"sampling.make_trajectories(seed={seed}) (stream 'test')"
+    return trajs, f"sampling.make_trajectories(seed={seed}) (stream 'test')", (None,) * int(spec), None
 
 
 def _as_input_error(e: ValueError, envs, labels) -> InputError:

@@ -158,11 +158,15 @@ def _csv(x) -> str:
     return repr(float(x))
 
 
-def per_trajectory_csv(result, trajectories, approaches, env_names) -> str:
+def per_trajectory_csv(result, trajectories, approaches, env_names, starts=()) -> str:
+    """One row per trajectory and approach; ``start``: when a recorded trajectory
+    began (``starts[i]``, ISO time), empty for sampled ones."""
 
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["trajectory", "environment", "approach", *METRICS, "calls", "objects", "duration_s", "completed"])
+    w.writerow(
+        ["trajectory", "environment", "approach", *METRICS, "calls", "objects", "duration_s", "completed", "start"]
+    )
     n_obj = (np.asarray(trajectories.objects) >= 0).sum(axis=1)
     m = result.metrics
     for i in range(len(n_obj)):
@@ -179,6 +183,7 @@ def per_trajectory_csv(result, trajectories, approaches, env_names) -> str:
                     int(n_obj[i]),
                     repr(float(result.duration_s[i])) if np.isfinite(result.duration_s[i]) else "",
                     int(bool(result.completed[i])),
+                    (starts[i] if i < len(starts) else None) or "",
                 ]
             )
     return buf.getvalue()
@@ -203,7 +208,7 @@ def output_files(ev) -> dict[str, str]:
         "table1.md": table_markdown(ev.summary, ev.approaches, ref, meta),
         "table1.csv": table_csv(ev.summary, ev.approaches, ref),
         "table1.json": json.dumps(json_safe(ev.record), indent=1, allow_nan=False) + "\n",
-        "per_trajectory.csv": per_trajectory_csv(ev.result, ev.trajectories, ev.approaches, ev.env_names),
+        "per_trajectory.csv": per_trajectory_csv(ev.result, ev.trajectories, ev.approaches, ev.env_names, ev.starts),
     }
 
 

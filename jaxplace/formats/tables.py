@@ -9,26 +9,39 @@ from __future__ import annotations
 import csv
 import io
 from pathlib import Path
+from typing import NamedTuple
 
 from jaxplace.errors import InputError
 from jaxplace.formats.files import read_text
 
 
-def read_rows(path: Path) -> list[tuple[int, dict]]:
-    """CSV rows as dicts (values stripped) with their 1-based line numbers."""
-    text = read_text(path)
+class Rows(NamedTuple):
+    """A parsed table."""
+
+    header: list[str]  # column names, stripped
+    line: int  # line number of the header (1-based)
+    rows: list[tuple[int, dict]]  # (line number, {column: value stripped}); short rows padded with ""
+
+
+def parse_rows(text: str, file: str = "<csv>") -> Rows:
+    """A table's text (module doc)."""
     lines = [(i + 1, ln) for i, ln in enumerate(text.splitlines()) if ln.strip() and not ln.lstrip().startswith("#")]
     if not lines:
-        raise InputError("no header line", file=str(path))
+        raise InputError("no header line", file=file)
     reader = csv.reader(io.StringIO("\n".join(ln for _, ln in lines)))
     rows = list(reader)
     header = [h.strip() for h in rows[0]]
     out = []
     for (lineno, _), row in zip(lines[1:], rows[1:]):
         if len(row) > len(header):
-            raise InputError(f"line {lineno}: {len(row)} fields, header has {len(header)}", file=str(path))
+            raise InputError(f"{len(row)} fields, header has {len(header)}", file=file, line=lineno)
         out.append((lineno, {h: (row[i].strip() if i < len(row) else "") for i, h in enumerate(header)}))
-    return out
+    return Rows(header, lines[0][0], out)
 
 
-__all__ = ["read_rows"]
+def read_rows(path: Path) -> list[tuple[int, dict]]:
+    """CSV rows of a file as dicts (values stripped) with their 1-based line numbers."""
+    return parse_rows(read_text(path), str(path)).rows
+
+
+__all__ = ["Rows", "parse_rows", "read_rows"]

@@ -12,6 +12,9 @@ sampled on the host (numpy) from the routine (``routines``) and the settings of
   dropped while the trajectory's duration would exceed ``horizon_s - time_margin``
   (never below 2 objects). Trajectory ``i`` only depends on the draws before it, so
   the first ``m`` of ``n`` trajectories are the ``m`` trajectories of the same seed.
+- ``replay``: recorded trajectories (``formats.trajectories.Recorded``) as test
+  trajectories; ``recorded_dwells``: the clip of their dwells that the user asked
+  for and the raise of dwells shorter than one step.
 - ``training_paths``: the training sequences walked on one map (the same mapping,
   speed-free): the cells people were seen on, from which the Q-learning baseline
   learns (``qlearning``).
@@ -225,6 +228,32 @@ def trajectory_classes(traj: Trajectories, envs: Sequence[Environment]) -> list[
 # --------------------------------------------------------------------------- recorded trajectories
 
 
+def recorded_dwells(
+    recorded: Sequence[Recorded], sampling: Sampling, dt: float
+) -> tuple[list[Recorded], dict[str, int]]:
+    """The dwells a replay uses: as recorded, clipped to ``sampling.record_dwell_min``
+    / ``record_dwell_max`` where those are set (not ``None``), then any dwell shorter
+    than one step ``dt`` raised to ``dt`` (the simulated person dwells at least one
+    step). Returns the trajectories and how many dwells each rule changed."""
+    lo, hi = sampling.record_dwell_min, sampling.record_dwell_max
+    counts = {"dwells": 0, "raised_to_record_dwell_min": 0, "cut_to_record_dwell_max": 0, "raised_to_dt": 0}
+    out = []
+    for r in recorded:
+        dwell = []
+        for d in r.dwell:
+            d = float(d)
+            if lo is not None and d < lo:
+                d, counts["raised_to_record_dwell_min"] = float(lo), counts["raised_to_record_dwell_min"] + 1
+            if hi is not None and d > hi:
+                d, counts["cut_to_record_dwell_max"] = float(hi), counts["cut_to_record_dwell_max"] + 1
+            if np.float32(d) < np.float32(dt):
+                d, counts["raised_to_dt"] = float(dt), counts["raised_to_dt"] + 1
+            dwell.append(d)
+        counts["dwells"] += len(dwell)
+        out.append(r._replace(dwell=tuple(dwell)))
+    return out, counts
+
+
 def replay(
     recorded: Sequence[Recorded],
     envs: Sequence[Environment],
@@ -330,6 +359,7 @@ __all__ = [
     "kept_objects",
     "leg_durations",
     "make_trajectories",
+    "recorded_dwells",
     "replay",
     "sample_dwell",
     "sample_speed",

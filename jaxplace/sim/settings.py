@@ -50,6 +50,12 @@ Defaults and why (fixed before any result was looked at):
   wide margin (2 x 60 s dwell plus one leg).
 - ``time_margin = 5 s``: slack for time discretisation (at most one ``dt`` per leg
   and per dwell).
+- Recorded dwells (a user's trajectory file, a converted log) are replayed as
+  recorded: ``record_dwell_min`` / ``record_dwell_max`` are ``None`` (no clip) unless
+  the user asks for a clip; ``dwell_min`` / ``dwell_max`` bound only sampled dwells.
+  A recorded dwell shorter than one step ``dt`` is raised to ``dt`` (the simulated
+  person dwells at least one step) and counted in the evaluation's JSON
+  (``sim.sampling.recorded_dwells``).
 """
 
 from __future__ import annotations
@@ -113,6 +119,8 @@ class Sampling(NamedTuple):
     min_objects: int = 4  # fewest objects a sampled trajectory starts with (>= 2)
     max_objects: int = 12  # L, padded length of a trajectory
     time_margin: float = 5.0  # s, slack kept below the horizon for discretisation
+    record_dwell_min: float | None = None  # s, clip recorded dwells from below; None: as recorded
+    record_dwell_max: float | None = None  # s, clip recorded dwells from above; None: as recorded
 
 
 class Protocol(NamedTuple):
@@ -187,7 +195,16 @@ SETTINGS: dict[str, Setting] = {
     "min_objects": _s("sampling", int, 2, False, 1000, "fewest objects of a sampled trajectory"),
     "max_objects": _s("sampling", int, 2, False, 1000, "most objects of a trajectory"),
     "time_margin": _s("sampling", float, 0.0, False, None, "s, slack below the horizon"),
+    "record_dwell_min": _s(
+        "sampling", float, 0.0, False, None, "s, recorded dwells shorter than this are raised to it (default none)"
+    ),
+    "record_dwell_max": _s(
+        "sampling", float, 0.0, True, None, "s, recorded dwells longer than this are cut to it (default none)"
+    ),
 }
+
+#: Settings whose value may be ``None`` (``--set KEY=none``): what ``None`` means is in their doc.
+OPTIONAL = ("eps_d", "record_dwell_min", "record_dwell_max")
 
 
 def setting_value(p: Protocol, key: str):
@@ -231,6 +248,11 @@ def protocol(values: dict | None = None, *, resolution: float = 0.25, base: Prot
         flat[key] = value
     for key, value in flat.items():
         check_value(key, value)
+    lo, hi = flat["record_dwell_min"], flat["record_dwell_max"]
+    if lo is not None and hi is not None and hi < lo:
+        raise ValueError(f"record_dwell_max: must be >= record_dwell_min, got {hi!r}")
+    if hi is not None and hi < flat["dt"]:
+        raise ValueError(f"record_dwell_max: must be >= dt (a dwell lasts at least one step), got {hi!r}")
     cross = [
         ("speed_max", flat["speed_max"] >= flat["speed_min"], "must be >= speed_min"),
         ("dwell_max", flat["dwell_max"] >= flat["dwell_min"], "must be >= dwell_min"),
@@ -267,7 +289,7 @@ def protocol(values: dict | None = None, *, resolution: float = 0.25, base: Prot
 def check_value(key: str, value) -> None:
     """``ValueError`` naming ``key`` if ``value`` is of the wrong kind or out of range."""
     s = SETTINGS[key]
-    if value is None and key == "eps_d":
+    if value is None and key in OPTIONAL:
         return
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ValueError(f"{key}: must be a number, got {value!r}")
@@ -285,7 +307,7 @@ def check_value(key: str, value) -> None:
 def parse_value(key: str, text: str):
     """A ``--set`` value: the key's kind parsed from text (``ValueError`` otherwise)."""
     s = SETTINGS[key]
-    if key == "eps_d" and text.strip().lower() in ("none", "null"):
+    if key in OPTIONAL and text.strip().lower() in ("none", "null"):
         return None
     try:
         v = int(text) if s.kind is int else float(text)
@@ -297,6 +319,7 @@ def parse_value(key: str, text: str):
 
 __all__ = [
     "MAX_STEPS",
+    "OPTIONAL",
     "Protocol",
     "SETTINGS",
     "Sampling",
