@@ -164,7 +164,7 @@ BAD_FLAGS = {
     "unknown_setting": (["--set", "warp=9"], "--set"),
     "setting_not_a_number": (["--set", "dt=fast"], "--set dt"),
     "bad_rate": (["--set", "f_update=3"], "--set f_update"),
-    "real_needs_one_env": (["--trajectories", "real"], "--envs"),
+    "real_needs_mitlab1": (["--trajectories", "real"], "'trajectories[0].environment'"),
     "trajectories_not_a_count": (["--trajectories", "lots"], "--trajectories"),
     "unknown_interaction": (["--interaction", "mine"], "--interaction"),
 }

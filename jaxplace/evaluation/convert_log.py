@@ -42,7 +42,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
         "convert-log",
         help="turn a time-stamped object-use log (CSV start,end,object) into a trajectory file",
-        description=__doc__.split("\n\n")[1].replace("``", "'"),
+        description="A time-stamped object-use log (CSV with columns start,end,object; ISO times or seconds; "
+        "objects by name) becomes a trajectory file for 'jaxplace evaluate --trajectories/--train': uses in order "
+        "of their start, a new trajectory after a gap of more than M minutes, consecutive uses of one object "
+        "merged, dwell = end - start, stretches of fewer than 2 objects left out (README 'Your own data').",
     )
     p.add_argument("log", metavar="LOG.csv", help="CSV with columns start,end,object (ISO times or seconds)")
     p.add_argument("--env", required=True, metavar="ENV.json|NAME", help="the environment the objects are named in")

@@ -31,9 +31,9 @@ from typing import NamedTuple
 import numpy as np
 
 from jaxplace import grid
-from jaxplace.errors import InputError
+from jaxplace.errors import InputError, Where
 from jaxplace.formats.environment import Environment, load_environment, waypoints_of
-from jaxplace.formats.trajectories import Recorded
+from jaxplace.formats.trajectories import Recorded, check_start
 from jaxplace.sim import settings as settings_mod
 from jaxplace.sim.policies import APPROACHES, POLICIES
 from jaxplace.sim.settings import Protocol
@@ -192,14 +192,14 @@ class Training(NamedTuple):
 
     sequences: list  # lists of class names
     source: str  # a description
-    name: str  # "generated", "mitlab1", "file" or "sequences" (given by the caller)
+    name: str  # "generated", "mitlab1", "training file" or "sequences" (given by the caller)
 
 
 class Interaction(NamedTuple):
     """A given interaction model ``I`` (instead of learning it)."""
 
     matrix: np.ndarray  # float64 [17, 17]
-    source: str  # "given" (by the caller) or "file PATH"
+    source: str  # "given" (by the caller) or "matrix file PATH"
 
 
 class Data(NamedTuple):
@@ -221,7 +221,6 @@ def _path(spec, flag: str, what: str) -> Path:
 def recordings(spec, envs: Sequence[Environment], protocol: Protocol) -> Recordings:
     """``--trajectories real|FILE`` (module doc) as ``Recordings`` on ``envs``; a
     ``Recordings`` or a list of ``Recorded`` is returned checked against ``envs``."""
-    from jaxplace.errors import Where
     from jaxplace.formats.trajectories import load_trajectories, parse_trajectories
 
     if isinstance(spec, Recordings):
@@ -236,7 +235,16 @@ def recordings(spec, envs: Sequence[Environment], protocol: Protocol) -> Recordi
 
         s = protocol.sampling
         label = mitlab.TRAJECTORY_LABEL.format(week=2)
-        rec = parse_trajectories(mitlab.trajectory_file(None, 2, s.dwell_min, s.dwell_max), envs, Where(file=label))
+        try:
+            rec = parse_trajectories(mitlab.trajectory_file(None, 2, s.dwell_min, s.dwell_max), envs, Where(file=label))
+        except InputError as e:
+            if not (e.field or "").endswith(".environment"):
+                raise
+            raise InputError(
+                f"{e.message}; --trajectories real replays subject 1 on the built-in mitlab1: give --envs mitlab1",
+                file=e.file,
+                field=e.field,
+            ) from None
         return Recordings(
             tuple(rec),
             f"MIT PlaceLab subject 1, second week (datasets.mitlab.trajectory_file, dwells clipped to "
@@ -265,6 +273,8 @@ def check_recorded(recorded, envs: Sequence[Environment], label: str) -> None:
             raise InputError(f"an object index is out of range (environment has {k})", file=label, field=where)
         if not all(np.isfinite(d) and d >= 0 for d in r.dwell):
             raise InputError("every dwell must be finite and >= 0", file=label, field=where)
+        if r.start is not None:
+            check_start(r.start, Where(file=label, field=f"{where}.start"))
 
 
 def training(spec, envs: Sequence[Environment], seed: int, flag: str = "--train") -> Training:
@@ -280,7 +290,7 @@ def training(spec, envs: Sequence[Environment], seed: int, flag: str = "--train"
         return Training([list(s) for s in spec], "given by the caller", "sequences")
     path = _path(spec, flag, f"not a training file or one of {', '.join(INTERACTIONS)}")
     seqs = class_sequences(load_trajectories(path, envs), envs)
-    return Training(seqs, f"the classes of trajectory file {str(path)!r}", "file")
+    return Training(seqs, f"the classes of trajectory file {str(path)!r}", "training file")
 
 
 def named_training(name: str, seed: int) -> Training:
@@ -301,7 +311,6 @@ def named_training(name: str, seed: int) -> Training:
 def interaction_file(path) -> np.ndarray:
     """A file holding ``I`` as the ``interaction_model`` object of scenario files
     (``{"classes": [17 names], "matrix": [17 rows of 17]}``), checked."""
-    from jaxplace.errors import Where
     from jaxplace.formats.jsonio import read_json
     from jaxplace.formats.scenario import parse_interaction_model
 
@@ -338,7 +347,7 @@ def data(
         train = interaction
     elif isinstance(interaction, (str, Path)):
         path = _path(interaction, "--interaction", f"not an interaction file or one of {', '.join(INTERACTIONS)}")
-        given = Interaction(interaction_file(path), f"file {str(path)!r}")
+        given = Interaction(interaction_file(path), f"matrix file {str(path)!r}")
     elif interaction is not None:
         given = Interaction(interaction_matrix(interaction), "given")
     if train is None and isinstance(trajs, Recordings):

@@ -62,7 +62,9 @@ class Setup(NamedTuple):
     tables: list  # sim.world.HostTables per environment
     training: list  # class sequences I and the Q-learning baseline learn from
     training_source: str
-    interaction_source: str  # "generated", "mitlab1", "file", "sequences" (learned from them) or "given" (a matrix)
+    interaction_source: (
+        str  # learned from: "generated", "mitlab1", "training file", "sequences"; given: "given", "matrix file"
+    )
     interaction: np.ndarray  # I, float64 [17, 17]
     model: object  # planner.Model
     trajectories: object  # sim.sampling.Trajectories
@@ -70,6 +72,7 @@ class Setup(NamedTuple):
     timing_s: dict
     starts: tuple = ()  # per trajectory: when the recorded one began (ISO time) or None
     recorded: dict | None = None  # recorded trajectories: counts of what the replay changed (table1.json)
+    interaction_given: str | None = None  # where a given I came from ("given", "matrix file PATH")
 
 
 def setup(
@@ -99,7 +102,8 @@ def setup(
     if data.interaction is None:
         source, i_matrix = data.training.name, learn_interaction(training_seqs)
     else:
-        source, i_matrix = ("given" if data.interaction.source == "given" else "file"), data.interaction.matrix
+        source = "given" if data.interaction.source == "given" else "matrix file"
+        i_matrix = data.interaction.matrix
     model = make_model(i_matrix)
     t_setup = time.perf_counter()
     world, _ = build_world(env_list, field_config=protocol.fields)
@@ -142,6 +146,7 @@ def setup(
         timing,
         starts,
         recorded,
+        None if data.interaction is None else data.interaction.source,
     )
 
 
@@ -250,8 +255,9 @@ def evaluate(
         "interaction": {
             "name": su.interaction_source,
             "learned_from": None
-            if su.interaction_source in ("given", "file")
+            if su.interaction_source in ("given", "matrix file")
             else f"{len(su.training)} sequences: {su.training_source}",
+            "given": su.interaction_given,
             "alpha": 1.0,
             "matrix": np.round(su.interaction, 6).tolist(),
         },

@@ -1,7 +1,7 @@
 """Environment files: a map, its resolution and its objects, and the arrays the
 planner takes.
 
-File format (JSON; every key is described in README's "Environment files")::
+File format (JSON; every key is described in README's "Your own data")::
 
     {
       "name": "apartment",               # optional (default: the file's stem)
@@ -18,7 +18,8 @@ File format (JSON; every key is described in README's "Environment files")::
 
 Metadata keys (``METADATA_KEYS``: written by jaxplace's generator and converters,
 and by the sibling tools that share the format) are kept as they are and not used;
-any other key is an error naming it.
+any other key is an error naming it. ``snapped_m`` (how far a converter moved an
+object onto a free cell, m) is checked and not used.
 
 Everything here is host-side numpy; ``to_scene`` / ``stack_scenes`` turn
 environments into the padded device arrays the planner takes.

@@ -115,7 +115,7 @@ def parse_trajectory(obj, envs: Sequence, where: Where) -> Recorded:
     objects = as_list(require(obj, "objects", where), wo)
     dwell = as_list(require(obj, "dwell_s", where), wd)
     _check_lengths(len(objects), len(dwell), wo, wd)
-    idx = tuple(env.object_index(o, wo.at(i)) for i, o in enumerate(objects))
+    idx = tuple(object_index(o, env, wo.at(i)) for i, o in enumerate(objects))
     dw = tuple(_dwell(d, wd.at(i)) for i, d in enumerate(dwell))
     start = None if obj.get("start") is None else check_start(obj["start"], where.at("start"))
     return Recorded(e, idx, dw, start)
@@ -136,7 +136,16 @@ def parse_trajectories(obj, envs: Sequence, where: Where) -> list[Recorded]:
 # --------------------------------------------------------------------------- CSV
 
 
+def object_index(ref, env, where: Where) -> int:
+    """An object by name or index (``Environment.object_index``); an empty name is an error."""
+    if isinstance(ref, str) and not ref:
+        raise where.error("empty: give the object's name or index")
+    return env.object_index(ref, where)
+
+
 def _csv_object(text: str, env, where: Where) -> int:
+    if not text:
+        return object_index(text, env, where)
     if text in env.obj_name:
         return env.object_index(text, where)
     try:
@@ -316,6 +325,7 @@ __all__ = [
     "dumps",
     "env_index",
     "load_trajectories",
+    "object_index",
     "object_ref",
     "parse_trajectories",
     "parse_trajectory",
