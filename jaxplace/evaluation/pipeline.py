@@ -62,9 +62,7 @@ class Setup(NamedTuple):
     tables: list  # sim.world.HostTables per environment
     training: list  # class sequences I and the Q-learning baseline learn from
     training_source: str
-    interaction_source: (
-        str  # learned from: "generated", "mitlab1", "training file", "sequences"; given: "given", "matrix file"
-    )
+    interaction_source: str  # learned: "generated", "mitlab1", "training file", "sequences"; or "given", "matrix file"
     interaction: np.ndarray  # I, float64 [17, 17]
     model: object  # planner.Model
     trajectories: object  # sim.sampling.Trajectories
