@@ -4,6 +4,8 @@
 ``jaxplace.scenario``) in one batched call; JSON ``{"results": [...]}`` to OUT or
 stdout. ``jaxplace demo [--out PNG]``: the built-in demo figure. ``jaxplace evaluate``:
 the closed-loop comparison of the paper's Table I (``jaxplace.evaluation``).
+``jaxplace sweep CONFIG --out DIR``: that comparison over a grid of settings, batched
+and resumable (``jaxplace.evaluation.sweep``).
 
 Bad input prints one line ``jaxplace: error: ...`` on stderr and exits with status
 2, without a traceback and without leaving an output file. The command prints
@@ -59,7 +61,17 @@ def build_parser() -> argparse.ArgumentParser:
     from jaxplace.evaluation.cli import add_parser as add_evaluate
 
     add_evaluate(sub)  # it sets its own ``func``
+    from jaxplace.evaluation.sweep import add_parser as add_sweep
+
+    add_sweep(sub, figures=_sweep_figures)
     return parser
+
+
+def _sweep_figures(table, out):
+    """``jaxplace sweep``'s plots (matplotlib is imported only when they are drawn)."""
+    from jaxplace.plots.sweep import plot_sweep
+
+    return plot_sweep(table, out)
 
 
 def _quiet_jax() -> None:

@@ -92,3 +92,38 @@ def test_reproduce_notebook_executes(tmp_path, monkeypatch):
     ]
     assert len(images) >= 2, "expected Fig. 2 and Fig. 4"
     assert (tmp_path / "fig2_belief_std.png").stat().st_size > 1000
+
+
+SWEEPS = ROOT / "notebooks" / "04_sweeps.ipynb"
+
+
+def test_sweeps_notebook_is_saved_without_outputs():
+    nb = nbformat.read(SWEEPS, as_version=4)
+    code = [c for c in nb.cells if c.cell_type == "code"]
+    assert code and all(not c.outputs and c.execution_count is None for c in code)
+
+
+def test_sweeps_notebook_executes(tmp_path, monkeypatch):
+    """A small sweep runs, resumes with nothing left to do, and plots every metric;
+    the kinematic-against-MJX cell runs or says why not."""
+    from jaxplace.sim.dynamics import BACKENDS
+    from jaxplace.sim.metrics import METRICS
+
+    name, jupyter_path = _kernel_spec(tmp_path)
+    monkeypatch.setenv("JUPYTER_PATH", str(jupyter_path))
+    nb = nbformat.read(SWEEPS, as_version=4)
+    client = NotebookClient(
+        nb, kernel_name=name, timeout=600, allow_errors=False, resources={"metadata": {"path": str(tmp_path)}}
+    )
+    client.execute()
+    outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs]
+    assert not [o for o in outputs if o.output_type == "error"]
+    text = "".join(o.get("text", "") for o in outputs if o.output_type == "stream")
+    assert "simulated 6 combination(s), 0 already done" in text
+    assert "simulated 0 combination(s), 6 already done" in text
+    images = [o for o in outputs if o.output_type == "display_data" and "image/png" in o.get("data", {})]
+    if "mjx" in BACKENDS:
+        assert "MJX robots: simulated 6" in text and len(images) == 2 * len(METRICS)
+    else:
+        assert "skipped: no 'mjx' dynamics backend" in text and len(images) == len(METRICS)
+    assert len((tmp_path / "sweep_kinematic" / "results.csv").read_text().splitlines()) == 1 + 6 * 3
