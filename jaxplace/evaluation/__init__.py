@@ -5,7 +5,9 @@
   training data, interaction model and settings in; metrics and a record out);
 * ``report``: summaries with paired t-tests, Table I as Markdown, CSV and JSON;
 * ``stats``: the paired t-test;
-* ``cli``: ``jaxplace evaluate``.
+* ``cli``: ``jaxplace evaluate``;
+* ``sweep``: ``jaxplace sweep``, the evaluation over a grid of settings (vmapped over
+  the dynamic ones), resumable.
 """
 
 from jaxplace.evaluation.pipeline import DEFAULT_TRAJECTORIES, Evaluation, evaluate

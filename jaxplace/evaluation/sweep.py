@@ -349,6 +349,8 @@ def load_config(path) -> Config:
             what = e.message if e.file is None else f"{e.file}: {e.message}"
             raise where.at("envs").error(what) from None
         raise
+    if traj == "real" and len(envs) != 1:
+        raise where.at("trajectories").error("'real' replays MIT PlaceLab subject 1 on one environment: envs: mitlab1")
     resolution = min(e.resolution for e in envs)
     for combo in combinations(grid):
         try:
@@ -452,37 +454,49 @@ def run_group(
     groups = [np.flatnonzero(env == e) for e in present]
     sub = world if len(present) == n_env else jax.tree_util.tree_map(lambda x: x[jnp.asarray(present)], world)
     lay = layout(len(protocols), [len(g) for g in groups], chunk)
-    calls = []  # the trajectories of each call: [E, per_env] indices, and the real part of each row
+    calls = []  # per call: its trajectories on the device [E, per_env, ...] and the real ones of each env
     for c in range(lay.trajectory_calls):
         parts = [g[c * lay.per_env : (c + 1) * lay.per_env] for g in groups]
         idx = np.stack([np.concatenate([p, np.full(lay.per_env - len(p), g[0])]) for p, g in zip(parts, groups)])
-        calls.append((idx, parts))
-    n_comb = len(protocols)
-    for start in range(0, n_comb, lay.per_call):
-        block = list(range(start, min(start + lay.per_call, n_comb)))
-        if skip is not None and all(skip(i) for i in block):
-            continue
+        trajs = trajectory_arrays(trajectories, idx.reshape(-1), keys)
+        calls.append((jax.tree_util.tree_map(lambda x, s=idx.shape: x.reshape(s + x.shape[1:]), trajs), parts))
+
+    def launch(block):  # dispatch a block's calls (asynchronous: nothing waits for the device here)
         take = jnp.asarray(block + [block[-1]] * (lay.per_call - len(block)))
-        p_blk = jax.tree_util.tree_map(lambda x, t=take: x[t], params)
-        s_blk = jax.tree_util.tree_map(lambda x, t=take: x[t], sim)
-        out = None
-        for idx, parts in calls:
-            trajs = trajectory_arrays(trajectories, idx.reshape(-1), keys)
-            trajs = jax.tree_util.tree_map(lambda x, s=idx.shape: x.reshape(s + x.shape[1:]), trajs)
-            res = simulate_grid(p_blk, s_blk, model, sub, trajs, static=static, policies=pol, dynamics=dynamics)
+        p_blk = jax.tree_util.tree_map(lambda x: x[take], params)
+        s_blk = jax.tree_util.tree_map(lambda x: x[take], sim)
+        run = lambda trajs: simulate_grid(  # noqa: E731
+            p_blk, s_blk, model, sub, trajs, static=static, policies=pol, dynamics=dynamics
+        )
+        return block, [run(trajs) for trajs, _ in calls]
+
+    def collect(block, results):
+        out = {}
+        for res, (_, parts) in zip(results, calls):
             res = jax.tree_util.tree_map(np.asarray, res)
             if np.any(res.short):
                 raise RuntimeError(
                     "a motion loop ran out of iterations: SimStatic's bounds are too small for these inputs"
                 )
-            if out is None:
-                out = {m: np.empty((lay.per_call, n) + getattr(res.metrics, m).shape[3:], np.float32) for m in METRICS}
             for m in METRICS:
-                x = getattr(res.metrics, m)
+                x = getattr(res.metrics, m)  # [per_call, E, per_env, A]
+                if m not in out:
+                    out[m] = np.empty((len(block), n) + x.shape[3:], x.dtype)
                 for e, p in enumerate(parts):
                     if len(p):
-                        out[m][:, p] = x[:, e, : len(p)]
-        yield block, {m: v[: len(block)] for m, v in out.items()}
+                        out[m][:, p] = x[: len(block), e, : len(p)]
+        return block, out
+
+    todo = [list(range(i, min(i + lay.per_call, len(protocols)))) for i in range(0, len(protocols), lay.per_call)]
+    todo = [b for b in todo if skip is None or not all(skip(i) for i in b)]
+    pending = None
+    for block in todo:  # one block in flight while the previous one is written
+        job = launch(block)
+        if pending is not None:
+            yield collect(*pending)
+        pending = job
+    if pending is not None:
+        yield collect(*pending)
 
 
 # --------------------------------------------------------------------------- rows
@@ -737,7 +751,7 @@ def run_sweep(
     if cfg.dynamics not in BACKENDS:
         raise InputError(f"unknown dynamics backend {cfg.dynamics!r}", file=cfg.file, field="dynamics")
     dynamics = BACKENDS[cfg.dynamics]
-    csv_path = _start(cfg, out, resume)
+    csv_path = None  # the folder is written only once the first combination is done
     combos = combinations(cfg.grid)
     resolution = min(e.resolution for e in cfg.envs)
     protocols = [settings_mod.protocol({**cfg.fixed, **c}, resolution=resolution) for c in combos]
@@ -781,6 +795,8 @@ def run_sweep(
                     if i in done:
                         continue
                     rows = summary_rows(combos[i], cfg.approaches, {m: v[j] for m, v in metrics.items()})
+                    if csv_path is None:
+                        csv_path = _start(cfg, out, resume)
                     _append(csv_path, _csv_text(rows))
                     done.add(i)
                     simulated += 1
@@ -789,6 +805,8 @@ def run_sweep(
     finally:
         if bar is not None:
             bar.close()
+    if csv_path is None:
+        csv_path = _start(cfg, out, resume)
     table = read_results(out, cfg)
     training = cfg.interaction or ("mitlab1" if cfg.trajectories == "real" else "generated")
     record = {
