@@ -67,6 +67,33 @@ def test_sharded_evaluation_equals_one_device(envs, one_device, tmp_path):
     assert len(json.loads((one_device / "table1.json").read_text())["devices"]) == 1
 
 
+def test_sharded_sweep_equals_one_device(envs, tmp_path):
+    """A sweep of two dynamic combinations, 7 trajectories on 1 and on 3 of 4 devices
+    in one process: the same results.csv."""
+    config = tmp_path / "sweep.json"
+    config.write_text(
+        json.dumps(
+            {
+                "grid": {"robot_speed": [0.5, 0.8]},
+                "set": {"max_time": 60},
+                "trajectories": 7,
+                "seed": 2,
+                "envs": str(envs),
+            }
+        )
+    )
+    script = (
+        "import sys; from jaxplace.cli import main\n"
+        "for d in ('1', '3'):\n"
+        f"    assert main(['sweep', {str(config)!r}, '--out', {str(tmp_path)!r} + '/d' + d, '--devices', d, '--quiet']) == 0\n"
+    )
+    r = subprocess.run([sys.executable, "-c", script], env=env(), capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    one, three = (tmp_path / "d1" / "results.csv").read_text(), (tmp_path / "d3" / "results.csv").read_text()
+    assert one == three and one.count("\n") == 1 + 2 * 6
+    assert len(json.loads((tmp_path / "d3" / "results.json").read_text())["devices"]) == 3
+
+
 def test_too_many_devices_is_an_input_error(envs, tmp_path):
     r = evaluate(envs, tmp_path / "out", "--devices", "9")
     assert r.returncode == 2 and "--devices" in r.stderr and len(r.stderr.strip().splitlines()) == 1

@@ -70,6 +70,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxplace import devices as devices_mod
 from jaxplace.errors import InputError, Where
 from jaxplace.evaluation import inputs
 from jaxplace.evaluation.pipeline import DEFAULT_TRAJECTORIES, INTERACTIONS
@@ -78,7 +79,13 @@ from jaxplace.formats.files import check_output_dir, read_text, write_file
 from jaxplace.params import FieldConfig, Params
 from jaxplace.sim import policies as policies_mod
 from jaxplace.sim import settings as settings_mod
-from jaxplace.sim.driver import check_trajectories, fitted_static, trajectory_arrays, trajectory_keys
+from jaxplace.sim.driver import (
+    check_trajectories,
+    fitted_static,
+    trajectory_arrays,
+    trajectory_keys,
+    with_host_metrics,
+)
 from jaxplace.sim.loop import simulate_worlds
 from jaxplace.sim.metrics import METRICS
 from jaxplace.sim.settings import SETTINGS, SimParams
@@ -431,12 +438,14 @@ def run_group(
     dynamics,
     chunk: int = DEFAULT_CHUNK,
     skip: Callable[[int], bool] | None = None,
+    devices: int | None = None,
 ):
     """Simulate every protocol of one group (they differ only in dynamic settings) on
     the same trajectories. Yields ``(indices, metrics)`` per block of combinations as
     it finishes: ``metrics[name]`` is ``[len(indices), N, A]`` (numpy, ``METRICS``
     order of ``approaches``). Blocks whose every index ``skip`` says is done are not
-    simulated."""
+    simulated. Each call's trajectories are sharded over ``devices`` local devices
+    (default all; ``jaxplace.devices``): the results do not depend on it."""
     base = protocols[0]
     for p in protocols:  # the motion loops' bounds are refitted to the whole group below
         if _unfitted(p.static) != _unfitted(base.static) or p.fields != base.fields or p.sampling != base.sampling:
@@ -453,13 +462,20 @@ def run_group(
     present = np.unique(env)
     groups = [np.flatnonzero(env == e) for e in present]
     sub = world if len(present) == n_env else jax.tree_util.tree_map(lambda x: x[jnp.asarray(present)], world)
+    mesh = devices_mod.local_mesh(devices)
     lay = layout(len(protocols), [len(g) for g in groups], chunk)
+    lay = lay._replace(per_env=devices_mod.padded_size(lay.per_env, mesh))
+    if mesh.size > 1:
+        params, sim, model, sub = devices_mod.replicate((params, sim, model, sub), mesh)
     calls = []  # per call: its trajectories on the device [E, per_env, ...] and the real ones of each env
     for c in range(lay.trajectory_calls):
         parts = [g[c * lay.per_env : (c + 1) * lay.per_env] for g in groups]
         idx = np.stack([np.concatenate([p, np.full(lay.per_env - len(p), g[0])]) for p, g in zip(parts, groups)])
         trajs = trajectory_arrays(trajectories, idx.reshape(-1), keys)
-        calls.append((jax.tree_util.tree_map(lambda x, s=idx.shape: x.reshape(s + x.shape[1:]), trajs), parts))
+        trajs = jax.tree_util.tree_map(lambda x, s=idx.shape: x.reshape(s + x.shape[1:]), trajs)
+        if mesh.size > 1:
+            trajs = devices_mod.shard(trajs, mesh, axis=1)
+        calls.append((trajs, parts))
 
     def launch(block):  # dispatch a block's calls (asynchronous: nothing waits for the device here)
         take = jnp.asarray(block + [block[-1]] * (lay.per_call - len(block)))
@@ -473,7 +489,7 @@ def run_group(
     def collect(block, results):
         out = {}
         for res, (_, parts) in zip(results, calls):
-            res = jax.tree_util.tree_map(np.asarray, res)
+            res = with_host_metrics(jax.tree_util.tree_map(np.asarray, res), static.dt)
             if np.any(res.short):
                 raise RuntimeError(
                     "a motion loop ran out of iterations: SimStatic's bounds are too small for these inputs"
@@ -737,9 +753,11 @@ def run_sweep(
     chunk: int = DEFAULT_CHUNK,
     progress: bool = False,
     figures: Callable[[Table, Path], list] | None = None,
+    devices: int | None = None,
 ) -> Sweep:
     """Run (or resume) the sweep ``cfg`` into ``out`` (module doc). ``figures(table,
-    out)`` draws the plots and returns their paths (default: none)."""
+    out)`` draws the plots and returns their paths (default: none); ``devices``: local
+    devices each call's trajectories are sharded over (default all)."""
     import time
 
     import jaxplace
@@ -748,6 +766,10 @@ def run_sweep(
     from jaxplace.sim.dynamics import BACKENDS
 
     resume = check_out(cfg, out)
+    try:
+        mesh = devices_mod.local_mesh(devices)
+    except ValueError as e:
+        raise InputError(str(e), field="--devices") from None
     if cfg.dynamics not in BACKENDS:
         raise InputError(f"unknown dynamics backend {cfg.dynamics!r}", file=cfg.file, field="dynamics")
     dynamics = BACKENDS[cfg.dynamics]
@@ -788,6 +810,7 @@ def run_sweep(
                 dynamics=dynamics,
                 chunk=chunk,
                 skip=lambda j, members=members: members[j] in done,
+                devices=mesh.size,
             )
             for block, metrics in blocks:
                 for j, local in enumerate(block):
@@ -816,6 +839,7 @@ def run_sweep(
         "jaxplace_version": jaxplace.__version__,
         "jax_version": jax.__version__,
         "device": str(jax.devices()[0]),
+        "devices": devices_mod.describe(mesh),
         "config": cfg.to_dict(),
         "kinds": {k: kind(k) for k in cfg.grid},
         "seed": cfg.seed,
@@ -890,6 +914,12 @@ def add_parser(subparsers, figures: Callable[[Table, Path], list] | None = None)
         help=f"(combination, trajectory) pairs per compiled call (default {DEFAULT_CHUNK}); lower it to use less "
         "memory; resume with the same value to get bit-identical rows",
     )
+    p.add_argument(
+        "--devices",
+        type=_positive_int,
+        default=None,
+        help="local devices to shard the trajectories over (default: all)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=lambda args: run(args, figures))
     return p
@@ -911,7 +941,7 @@ def run(args, figures: Callable[[Table, Path], list] | None = None) -> int:
     """The ``sweep`` command: returns the exit status (2 on bad input)."""
     try:
         cfg = load_config(args.config)
-        sw = run_sweep(cfg, args.out, chunk=args.chunk, progress=not args.quiet, figures=figures)
+        sw = run_sweep(cfg, args.out, chunk=args.chunk, progress=not args.quiet, figures=figures, devices=args.devices)
     except InputError as e:
         print(f"jaxplace: error: {' '.join(str(e).split())}", file=sys.stderr)
         return 2

@@ -20,6 +20,7 @@ import numpy as np
 
 from jaxplace import devices as devices_mod
 from jaxplace.planner import Model, default_model
+from jaxplace.sim import metrics as metrics_mod
 from jaxplace.sim import policies as policies_mod
 from jaxplace.sim.dynamics import KINEMATIC, Dynamics
 from jaxplace.sim.loop import Result, Trace, simulate_batch, simulate_worlds
@@ -168,7 +169,15 @@ def simulate(
         if progress is not None:
             progress(sum(len(p) for p in parts))
     _check_short(out)
-    return out
+    return with_host_metrics(out, static.dt)
+
+
+def with_host_metrics(result: Result, dt: float) -> Result:
+    """``result`` (numpy) with its metrics computed again from its totals on the host
+    (``metrics.finalize`` with numpy): the device's value of a metric may differ in
+    the last bit with how a batch was compiled (vectorisation, fusion), the host's
+    does not, so results are the same for any chunking, sharding or grid."""
+    return result._replace(metrics=metrics_mod.finalize(result.totals, dt, xp=np))
 
 
 def simulate_trace(
@@ -205,7 +214,7 @@ def simulate_trace(
     squeeze = lambda x: np.asarray(x)[0]  # noqa: E731
     res, tr = jax.tree_util.tree_map(squeeze, res), jax.tree_util.tree_map(squeeze, tr)
     _check_short(res)
-    return res, tr
+    return with_host_metrics(res, static.dt), tr
 
 
 __all__ = [
@@ -216,4 +225,5 @@ __all__ = [
     "subset",
     "trajectory_arrays",
     "trajectory_keys",
+    "with_host_metrics",
 ]

@@ -84,6 +84,7 @@ class Result(NamedTuple):
     """Per trajectory (leading axes [N] or [N, A])."""
 
     metrics: Metrics  # each field [..., A]
+    totals: metrics_mod.Totals  # what the metrics are computed from ([..., A]; ``metrics_mod.finalize``)
     duration_s: Float[Array, "..."]  # when the last dwell ended (inf: not within the horizon)
     completed: Bool[Array, "..."]
     short: Bool[Array, "..."]  # a motion loop's static bound was too small (must be False)
@@ -252,7 +253,9 @@ def simulate_one(
 
     carry = (person, robots, pstates, jnp.array(False))
     (person, robots, _, short), (rec, urec) = jax.lax.scan(update, carry, jnp.arange(static.num_updates))
-    res = Result(metrics_mod.finalize(robots.acc, dt), person.t_done, person.phase == DONE, short)
+    res = Result(
+        metrics_mod.finalize(robots.acc, dt), metrics_mod.totals(robots.acc), person.t_done, person.phase == DONE, short
+    )
     if not trace:
         return res, None
     flat = jax.tree_util.tree_map(lambda x: x.reshape((-1,) + x.shape[2:]), rec)

@@ -153,22 +153,43 @@ def update(
     )
 
 
-def finalize(acc: MetricsAcc, dt: float) -> Metrics:
-    """The metrics of an accumulator (``dt``: the step, s)."""
+class Totals(NamedTuple):
+    """What ``finalize`` reads of an accumulator: the sums and counts (no buffers)."""
+
+    calls: Int[Array, "..."]
+    assist_sum: Float[Array, "..."]
+    dist_sum: Float[Array, "..."]
+    steps: Int[Array, "..."]
+    travelled: Float[Array, "..."]
+    intimate_steps: Int[Array, "..."]
+    personal_steps: Int[Array, "..."]
+    min_dist: Float[Array, "..."]
+    reversals: Int[Array, "..."]
+
+
+def totals(acc: MetricsAcc) -> Totals:
+    return Totals(*(getattr(acc, f) for f in Totals._fields))
+
+
+def finalize(acc: MetricsAcc | Totals, dt: float, xp=jnp) -> Metrics:
+    """The metrics of an accumulator (``dt``: the step, s). ``xp``: ``jax.numpy`` (in a
+    traced program: differentiable) or ``numpy`` (on the host: float32 IEEE divisions,
+    the same whatever batch the totals were computed in)."""
+    f32 = xp.float32
     calls = acc.calls
-    steps = jnp.maximum(acc.steps, 1).astype(jnp.float32)
+    steps = xp.maximum(acc.steps, 1).astype(f32)
     some = acc.steps > 0
-    tta = jnp.where(calls > 0, acc.assist_sum / jnp.maximum(calls, 1).astype(jnp.float32), jnp.nan)
-    dist = jnp.where(some, acc.dist_sum / steps, jnp.nan)
-    minutes = steps * jnp.float32(dt) / 60.0
+    tta = xp.where(calls > 0, acc.assist_sum / xp.maximum(calls, 1).astype(f32), f32(xp.nan))
+    dist = xp.where(some, acc.dist_sum / steps, f32(xp.nan))
+    minutes = steps * f32(dt) / f32(60.0)
     return Metrics(
         tta,
         dist,
         acc.travelled,
-        jnp.where(some, acc.intimate_steps.astype(jnp.float32) / steps, jnp.nan),
-        jnp.where(some, acc.personal_steps.astype(jnp.float32) / steps, jnp.nan),
-        jnp.where(some, acc.min_dist, jnp.nan),
-        jnp.where(some, acc.reversals.astype(jnp.float32) / minutes, jnp.nan),
+        xp.where(some, acc.intimate_steps.astype(f32) / steps, f32(xp.nan)),
+        xp.where(some, acc.personal_steps.astype(f32) / steps, f32(xp.nan)),
+        xp.where(some, acc.min_dist, f32(xp.nan)),
+        xp.where(some, acc.reversals.astype(f32) / minutes, f32(xp.nan)),
         calls,
         acc.steps,
     )
