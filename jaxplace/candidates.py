@@ -42,6 +42,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
+from jaxplace.entry import any_tracer
 from jaxplace.interaction import NUM_CLASSES
 
 
@@ -144,7 +145,16 @@ def prune(scene, fields, model, *, size: int | None = None, settings: Pruning = 
     ``size``: pad to this many cells (must hold them all); default: the count
     rounded up to a multiple of 32, so similar maps share compiled shapes.
     ``settings``: the ``Pruning`` rules and bounds.
+    Its two kernels are compiled once per shape and cached, so a second plain call
+    costs them and the host work around them; it cannot be traced (its result's size
+    depends on the data): call it outside ``jit``/``vmap``/``grad`` and pass the
+    ``Candidates`` in.
     """
+    if any_tracer((scene, fields, model)):
+        raise TypeError(
+            "prune is a host function (its result's size depends on the data): call it outside "
+            "jit/vmap/grad and pass its Candidates to plan or plan_states"
+        )
     free = np.asarray(scene.free)
     helpable = helpable_objects(scene, model)
     k = fields.inv_dist.shape[0]

@@ -1,8 +1,9 @@
 """The ``jaxplace`` command line.
 
-``jaxplace plan FILE [--out OUT]``: plan every scenario of a scenario file (see
-``jaxplace.scenario``) in one batched call; JSON ``{"results": [...]}`` to OUT or
-stdout. ``jaxplace demo [--out PNG]``: the built-in demo figure. ``jaxplace evaluate``:
+``jaxplace plan FILE [--out OUT] [--allow-outside-maps]``: plan every scenario of a
+scenario file (see ``jaxplace.formats.scenario``) in batches; JSON ``{"results": [...]}``
+to OUT or stdout; ``map_file`` paths must stay inside FILE's folder unless
+``--allow-outside-maps``. ``jaxplace demo [--out PNG]``: the built-in demo figure. ``jaxplace evaluate``:
 the closed-loop comparison of the paper's Table I (``jaxplace.evaluation``).
 
 Bad input prints one line ``jaxplace: error: ...`` on stderr and exits with status
@@ -54,6 +55,11 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("plan", help="plan every scenario of a scenario file (JSON) in one batch")
     p.add_argument("file", metavar="FILE", help='scenario file: one scenario or {"scenarios": [...]}')
     p.add_argument("--out", metavar="OUT", help="write the results here instead of stdout")
+    p.add_argument(
+        "--allow-outside-maps",
+        action="store_true",
+        help="read map_file paths outside the scenario file's folder (absolute, '..', symlinks)",
+    )
     d = sub.add_parser("demo", help="plan on the built-in apartment and write a figure like the paper's Fig. 3")
     d.add_argument("--out", metavar="PNG", help="where to write the figure")
     from jaxplace.evaluation.cli import add_parser as add_evaluate
@@ -104,7 +110,7 @@ def cmd_plan(args) -> int:
     try:
         if args.out is not None:
             check_output_file(args.out)
-        results = plan_scenarios(load_scenarios(args.file))
+        results = plan_scenarios(load_scenarios(args.file, allow_outside=args.allow_outside_maps))
         text = format_results(results)
         if args.out is not None:
             write_file(args.out, text)
@@ -147,6 +153,9 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_USAGE
     except SystemExit as e:  # --help, --version
         return e.code if isinstance(e.code, int) else 0
+    except MemoryError:
+        print(f"{PROG}: error: not enough memory for this input (try fewer or smaller items)", file=sys.stderr)
+        return EXIT_USAGE
 
 
 if __name__ == "__main__":

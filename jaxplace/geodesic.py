@@ -46,6 +46,7 @@ from jax.typing import ArrayLike
 from jaxtyping import Array, Bool, Float, Int
 
 from jaxplace import raster
+from jaxplace.entry import entry_point
 from jaxplace.grid import EDGES, NEIGHBOURS, STEP_CELLS, allowed_moves, neighbour_values, shortest_step
 
 _INF = jnp.inf
@@ -386,6 +387,7 @@ def distance_cells(
     return relax_distance(free, init, how=how)
 
 
+@entry_point(static_argnames=("how",))
 def geodesic_distance(
     free: Bool[ArrayLike, "H W"],
     sources: Int[ArrayLike, "K 2"],
@@ -398,6 +400,8 @@ def geodesic_distance(
     ``inf`` where unreachable or blocked; a source on a blocked cell (or outside the
     grid) gives an all-``inf`` field. Jit-able and vmappable (over maps, sources and
     resolutions); equal to Dijkstra on the same graph up to float32 rounding.
+    A plain call runs one compiled program per grid shape and source count
+    (``entry.entry_point``); inside a user's ``jit``/``vmap``/``grad`` it traces as is.
     """
     # shapes are static (also under jit/vmap): check them without touching the data
     if len(np.shape(free)) != 2:
@@ -405,7 +409,8 @@ def geodesic_distance(
     if len(np.shape(sources)) != 2 or np.shape(sources)[-1] != 2:
         raise ValueError(f"geodesic_distance: sources must be [K, 2], got shape {np.shape(sources)}")
     d, _ = distance_cells(free, sources, how=how)
-    return d * jnp.asarray(resolution, jnp.float32)
+    fin = jnp.isfinite(d)  # scale the finite lengths only, so that d/dr is the cell count, not inf * 0
+    return jnp.where(fin, jnp.where(fin, d, 0.0) * jnp.asarray(resolution, jnp.float32), _INF)
 
 
 def step_field(
@@ -423,9 +428,15 @@ def step_field(
     return jnp.where(has_step, first, -1)
 
 
-def max_lookahead_steps(lookahead: float, resolution: float) -> int:
-    """Static bound on the steps ``theta_opt`` takes (each step is at least one cell)."""
-    return max(1, int(math.ceil(float(lookahead) / float(resolution) - 1e-9)))
+def max_lookahead_steps(lookahead: float, resolution: float, shape: tuple[int, int] | None = None) -> int:
+    """Static bound on the steps ``theta_opt`` takes (each step is at least one cell).
+    With ``shape``: at most ``H * W`` (a shortest path visits a cell at most once, so
+    the walk reaches its source within that many steps whatever the lookahead)."""
+    look, r = float(lookahead), float(resolution)
+    if not (math.isfinite(look) and look >= 0 and math.isfinite(r) and r > 0):
+        raise ValueError(f"max_lookahead_steps: need a finite lookahead >= 0 and resolution > 0, got {look}, {r}")
+    cap = float(2**31 - 1) if shape is None else float(max(1, int(shape[0]) * int(shape[1])))
+    return max(1, int(min(math.ceil(min(look / r, cap) - 1e-9), cap)))
 
 
 def heading_field(
@@ -455,13 +466,20 @@ def heading_field(
     rows = jnp.broadcast_to(rows0, (k, h, w))
     cols = jnp.broadcast_to(cols0, (k, h, w))
     walked = jnp.zeros((k, h, w), jnp.float32)
-    for _ in range(max_steps):
+
+    def step(_, carry):
+        rows, cols, walked = carry
         s = jnp.take_along_axis(flat_steps, (rows * w + cols).reshape(k, -1), axis=1).reshape(k, h, w)
         go = (s >= 0) & ((walked == 0) | (walked < look - 1e-6))
         s_ = jnp.maximum(s, 0)
         rows = jnp.where(go, rows + nb[s_, 0], rows)
         cols = jnp.where(go, cols + nb[s_, 1], cols)
-        walked = walked + jnp.where(go, step_len[s_], 0.0)
+        return rows, cols, walked + jnp.where(go, step_len[s_], 0.0)
+
+    # a bounded loop (a scan: reverse-differentiable), unrolled a few steps at a time
+    # so that the default bound (4 steps) compiles to straight-line code and a long
+    # lookahead compiles in constant time
+    rows, cols, walked = jax.lax.fori_loop(0, max_steps, step, (rows, cols, walked), unroll=min(max_steps, 8))
     dr = (rows - rows0[None]).astype(jnp.float32)
     dc = (cols - cols0[None]).astype(jnp.float32)
     defined = steps >= 0

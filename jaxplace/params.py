@@ -19,6 +19,8 @@ from typing import NamedTuple
 import jax.numpy as jnp
 
 N_MAX = 4  # SPEC 7 default horizon
+#: Longest horizon accepted from input files and settings (``n_max`` sets array shapes).
+MAX_N_MAX = 64
 
 
 class Params(NamedTuple):
@@ -46,3 +48,22 @@ class FieldConfig(NamedTuple):
 
 PARAM_NAMES = Params._fields
 FIELD_NAMES = FieldConfig._fields
+
+#: Accepted range of every ``Params`` and ``FieldConfig`` value read from an input file
+#: or a flag: ``(low, low_open, high)``, both ends in the value's unit, ``high``
+#: inclusive. Lower ends keep float32 away from its subnormals (which CPUs flush to 0:
+#: an ``eps`` of 1e-45 would put a pole back into Eq. 9), upper ends keep every term of
+#: the likelihood and the utility inside float32. ``lookahead`` and ``snap_radius``
+#: are further bounded by the diagonal of the map they are used on (``formats``).
+RANGES: dict[str, tuple[float, bool, float]] = {
+    "eps_a": (1e-6, False, 1e3),  # rad
+    "eps_t": (1e-6, False, 1e6),  # s
+    "alpha_a": (0.0, False, 1e3),
+    "alpha_t": (0.0, False, 1e3),
+    "away_angle": (0.0, False, math.pi),  # rad
+    "f_update": (1e-3, False, 1e3),  # Hz
+    "min_speed": (1e-3, False, 100.0),  # m/s
+    "lookahead": (0.0, False, 1e6),  # m (and at most the map's diagonal)
+    "snap_radius": (0.0, False, 1e6),  # m (and at most the map's diagonal)
+    "eps_d": (1e-6, False, 1e6),  # m
+}

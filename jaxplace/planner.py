@@ -27,6 +27,7 @@ from jaxtyping import Array, Bool, Float, Int
 from jaxplace import geodesic, grid
 from jaxplace.belief import belief_sequence, first_belief_log, help_weights, log_likelihood, prior
 from jaxplace.candidates import Candidates, select_candidate
+from jaxplace.entry import entry_point
 from jaxplace.interaction import NUM_CLASSES, default_help, transition_operator, uniform_interaction
 from jaxplace.params import N_MAX, FieldConfig, Params
 from jaxplace.utility import inverse_distance, object_weights, select_target, utility_map
@@ -141,12 +142,25 @@ def make_observation(cell, theta, speed, last_object=-1, last_class=-1, robot_ce
     )
 
 
-def static_sizes(config: FieldConfig, resolutions) -> dict:
-    """Static bounds for ``prepare`` from host-side resolutions (one or many)."""
+def static_sizes(config: FieldConfig, resolutions, shape: tuple[int, int] | None = None) -> dict:
+    """Static bounds for ``prepare`` from host-side resolutions (one or many) and the
+    largest lookahead and snap radius of ``config`` (scalars or arrays).
+
+    With ``shape`` (the grid's ``H, W``) the bounds are also capped by what a grid of
+    that shape can use, which changes no result: the lookahead walk reaches its source
+    within ``H * W`` steps, and a snapped cell lies within ``max(H, W) - 1`` rows and
+    columns. So any lookahead or snap radius costs at most that much."""
     r_min = float(np.min(np.asarray(resolutions, np.float64)))
+    look = float(np.max(np.asarray(config.lookahead, np.float64)))
+    radius = float(np.max(np.asarray(config.snap_radius, np.float64)))
+    if not (math.isfinite(r_min) and r_min > 0):
+        raise ValueError(f"static_sizes: resolutions must be finite and > 0, got {r_min}")
+    if not (math.isfinite(radius) and radius >= 0):
+        raise ValueError(f"static_sizes: snap_radius must be finite and >= 0, got {radius}")
+    snap_cap = float(2**15) if shape is None else float(max(int(shape[0]), int(shape[1])) - 1)
     return {
-        "max_steps": geodesic.max_lookahead_steps(config.lookahead, r_min),
-        "snap_cells": max(0, int(math.floor(config.snap_radius / r_min + 1e-9))),
+        "max_steps": geodesic.max_lookahead_steps(look, r_min, shape),
+        "snap_cells": max(0, int(math.floor(min(radius / r_min + 1e-9, snap_cap)))),
     }
 
 
@@ -154,37 +168,75 @@ def static_sizes(config: FieldConfig, resolutions) -> dict:
 
 
 def snap_index(
-    free: Bool[Array, "H W"], resolution: Float[Array, ""], radius: Float[Array, ""] | float, *, snap_cells: int
+    free: Bool[Array, "H W"], resolution: Float[Array, ""] | float, radius: Float[Array, ""] | float, *, snap_cells: int
 ) -> Int[Array, "H W"]:
     """For every cell, the flat index of the nearest free cell within ``radius`` metres
-    (Euclidean; ties by row-major order; a free cell maps to itself); -1 if none."""
+    (Euclidean; ties by row-major order; a free cell maps to itself); -1 if none.
+    Offsets are searched within ``snap_cells`` rows and columns (static).
+
+    Separable, in ``O(snap_cells * H * W)``: first the nearest free column of every
+    row seen from each column (two cumulative scans; ties to the left, i.e. row-major),
+    then for every cell the best of the ``2 * snap_cells + 1`` rows around it, taken
+    in increasing row order and replaced only by a strictly nearer one, so that ties
+    go to the earlier row: the first nearest cell in row-major order."""
     h, w = free.shape
-    offs = [
-        (dr * dr + dc * dc, dr, dc)
-        for dr in range(-snap_cells, snap_cells + 1)
-        for dc in range(-snap_cells, snap_cells + 1)
-    ]
-    offs.sort()  # by distance, then by row, then by column: row-major among ties
-    rows = jnp.arange(h)[:, None]
-    cols = jnp.arange(w)[None, :]
-    out = jnp.full((h, w), -1, jnp.int32)
+    s = max(0, min(int(snap_cells), max(h, w) - 1))  # farther offsets lie off the grid
+    big = jnp.int32(1 << 30)  # "none": above any squared offset on a 4096-cell grid
+    cols = jnp.broadcast_to(jnp.arange(w, dtype=jnp.int32)[None, :], (h, w))
+    left = jax.lax.cummax(jnp.where(free, cols, -1), axis=1)  # nearest free column <= c
+    right = jax.lax.cummin(jnp.where(free, cols, 2 * w), axis=1, reverse=True)  # nearest free column >= c
+    take_left = (left >= 0) & ((right >= w) | (cols - left <= right - cols))
+    near = jnp.where(take_left, left, right)  # [H, W] nearest free column of the row (any, if the row has one)
+    dc2 = (near - cols) ** 2
+    row_d2 = jnp.where((near < w) & (near >= 0) & (dc2 <= s * s), dc2, big)
+    row_d2 = jnp.pad(row_d2, ((s, s), (0, 0)), constant_values=big)
+    near = jnp.pad(near, ((s, s), (0, 0)))
+    rows = jnp.arange(h, dtype=jnp.int32)[:, None]
+
+    def best_of_row(k, carry):  # source row r + (k - s) for every target row r
+        best_d2, best_idx = carry
+        dr = k - s
+        d2 = jax.lax.dynamic_slice_in_dim(row_d2, k, h, axis=0) + dr * dr
+        col = jax.lax.dynamic_slice_in_dim(near, k, h, axis=0)
+        better = d2 < best_d2
+        return jnp.where(better, d2, best_d2), jnp.where(better, (rows + dr) * w + col, best_idx)
+
+    init = (jnp.full((h, w), big, jnp.int32), jnp.full((h, w), -1, jnp.int32))
+    n = 2 * s + 1
+    best_d2, best_idx = jax.lax.fori_loop(0, n, best_of_row, init, unroll=min(n, 9))
     r2 = (jnp.asarray(radius, jnp.float32) / resolution) ** 2 + 1e-6
-    for d2, dr, dc in reversed(offs):  # nearest last, so it wins
-        ok = grid.shift(free, dr, dc, False) & (d2 <= r2)
-        out = jnp.where(ok, (rows + dr) * w + (cols + dc), out)
-    return out
+    return jnp.where((best_d2 < big) & (best_d2.astype(jnp.float32) <= r2), best_idx, -1)
 
 
+def _fill_sizes(args: tuple, kwargs: dict) -> tuple[tuple, dict]:
+    """``prepare``'s static sizes, where a plain call leaves them out, from its
+    concrete scene and settings (``static_sizes``)."""
+    if kwargs.get("max_steps") is not None and kwargs.get("snap_cells") is not None:
+        return args, kwargs
+    scene = args[0] if args else kwargs["scene"]
+    config = args[1] if len(args) > 1 else kwargs.get("config", FieldConfig())
+    sizes = static_sizes(config, np.asarray(scene.resolution), np.shape(scene.free)[-2:])
+    return args, {**kwargs, **{k: v for k, v in sizes.items() if kwargs.get(k) is None}}
+
+
+@entry_point(static_argnames=("max_steps", "snap_cells", "how"), fill=_fill_sizes)
 def prepare(
     scene: Scene,
     config: FieldConfig = FieldConfig(),
     *,
-    max_steps: int,
-    snap_cells: int,
+    max_steps: int | None = None,
+    snap_cells: int | None = None,
     how: geodesic.Relaxation = geodesic.DEFAULT_RELAXATION,
 ) -> Fields:
     """All per-scene fields. ``max_steps`` and ``snap_cells`` (static) come from
-    ``static_sizes``; ``how`` (static) says how the distance transform runs."""
+    ``static_sizes``; a plain call may leave them out (they are then derived from the
+    concrete scene and ``config``), a call under ``jit``/``vmap``/``grad`` must give
+    them. ``how`` (static) says how the distance transform runs."""
+    if max_steps is None or snap_cells is None:
+        raise ValueError(
+            "prepare: under jit/vmap/grad pass max_steps and snap_cells (static), "
+            "e.g. **static_sizes(config, resolution, free.shape)"
+        )
     sources = jnp.where(scene.obj_valid[:, None], scene.obj_cell, -1)
     cells, _ = geodesic.distance_cells(scene.free, sources, how=how)
     dist = cells * scene.resolution
@@ -262,6 +314,7 @@ def _plan(
     return out, jnp.where(valid & in_reach, u, 0.0)
 
 
+@entry_point(static_argnames=("n_max",))
 def plan(
     params: Params,
     scene: Scene,
@@ -271,7 +324,8 @@ def plan(
     n_max: int = N_MAX,
     candidates: Candidates | None = None,
 ) -> Plan:
-    """Plan for one observation (pure; jit and vmap it as you need).
+    """Plan for one observation (pure; jit and vmap it as you need: a plain call runs
+    one compiled program per shape and ``n_max``, see ``entry.entry_point``).
 
     ``candidates`` (from ``jaxplace.candidates.prune``) restricts the utility to the
     cells that can be the target: the same answer, much faster on a shared map.
@@ -279,6 +333,7 @@ def plan(
     return _plan(params, scene, fields, model, obs, n_max, candidates, with_map=False)[0]
 
 
+@entry_point(static_argnames=("n_max",))
 def plan_with_utility(
     params: Params, scene: Scene, fields: Fields, model: Model, obs: Observation, n_max: int = N_MAX
 ) -> tuple[Plan, Float[Array, "H W"]]:
@@ -286,10 +341,11 @@ def plan_with_utility(
     return _plan(params, scene, fields, model, obs, n_max)
 
 
-_plan_batch = jax.vmap(plan, in_axes=(0, 0, 0, 0, 0, None, 0))
-_plan_states = jax.vmap(plan, in_axes=(None, None, None, None, 0, None, None))
+_plan_batch = jax.vmap(plan.plain, in_axes=(0, 0, 0, 0, 0, None, 0))
+_plan_states = jax.vmap(plan.plain, in_axes=(None, None, None, None, 0, None, None))
 
 
+@entry_point(static_argnames=("n_max",))
 def plan_batch(
     params: Params,
     scene: Scene,
@@ -305,6 +361,7 @@ def plan_batch(
     return _plan_batch(params, scene, fields, model, obs, n_max, candidates)
 
 
+@entry_point(static_argnames=("n_max",))
 def plan_states(
     params: Params,
     scene: Scene,

@@ -1,6 +1,7 @@
 """A slow, plain numpy/scipy reference of SPEC sections 2 to 9 (float64).
 
-Written from /work/shared/SPEC.md alone, as an oracle for the tests: no JAX and
+Written from the model specification alone (``docs/model.md``, whose sections
+follow the spec's numbering), as an oracle for the tests: no JAX and
 nothing from ``jaxplace`` is imported here. Everything is straightforward on
 purpose: distance fields from ``scipy.sparse.csgraph.dijkstra`` on the explicit
 graph, the step rule and ``theta_opt`` cell by cell, the planner object by object.

@@ -26,11 +26,8 @@ import jaxplace
 from jaxplace import geodesic
 from jaxplace.envs import maze
 
-# shared/ lies beside the checkout (the session's ../shared, CI's copy beside its clone)
-_SHARED = [Path(__file__).resolve().parents[2] / "shared", Path("/work/shared")]
-MOVINGAI = next(
-    (p / "data" / "movingai" for p in _SHARED if (p / "data" / "movingai").is_dir()), _SHARED[0] / "data" / "movingai"
-)
+# two MovingAI benchmark maps and their problems, shipped with the tests (see SOURCE.md there)
+MOVINGAI = Path(__file__).parent / "data" / "movingai"
 CANVAS = (31, 31)
 K = 6
 

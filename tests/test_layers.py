@@ -5,7 +5,7 @@ modules import each other through any chain, and no module takes a private name
 
 Layers, bottom up (README, "Architecture"):
 
-0. ``errors``, ``grid``, ``padding``: what everything else stands on;
+0. ``errors``, ``grid``, ``padding``, ``entry``: what everything else stands on;
 1. the planner core: ``geodesic``, ``raster``, ``interaction``, ``params``, ``belief``,
    ``utility``, ``candidates``, ``planner``;
 2. formats and data: ``formats.*``, ``envs.*``, ``datasets.*``;
@@ -27,6 +27,7 @@ LAYERS = {
     "errors": 0,
     "grid": 0,
     "padding": 0,
+    "entry": 0,
     "geodesic": 1,
     "raster": 1,
     "interaction": 1,

@@ -25,16 +25,29 @@ from jaxplace.evaluation.pipeline import DEFAULT_TRAJECTORIES, INTERACTIONS
 PROG = "jaxplace"
 EXIT_USAGE = 2
 DEFAULT_OUT = "results"
+#: Most trajectories one evaluation simulates (and, below that, what fits the memory).
+MAX_TRAJECTORIES = 10_000_000
+#: Most trajectories per compiled batch (``--chunk``).
+MAX_CHUNK = 8192
 
 
-def positive_int(text: str) -> int:
+def positive_int(text: str, high: int | None = None) -> int:
+    if len(text.strip()) > 20:
+        raise argparse.ArgumentTypeError(f"must be a whole number of at most 20 digits, got {text[:20]!r}...")
     try:
         v = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"must be a whole number, got {text!r}") from None
     if v < 1:
         raise argparse.ArgumentTypeError(f"must be at least 1, got {v}")
+    if high is not None and v > high:
+        raise argparse.ArgumentTypeError(f"must be at most {high:,}, got {v:,}")
     return v
+
+
+def chunk(text: str) -> int:
+    """``--chunk``: trajectories per compiled batch, 1 to ``MAX_CHUNK``."""
+    return positive_int(text, MAX_CHUNK)
 
 
 def seed(text: str) -> int:
@@ -51,7 +64,7 @@ def trajectories(text: str):
     """``--trajectories``: a positive count, or ``real`` (recorded sequences replayed)."""
     if text == "real":
         return "real"
-    return positive_int(text)
+    return positive_int(text, MAX_TRAJECTORIES)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
@@ -93,7 +106,9 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
         help="change a setting (repeatable), e.g. --set robot_speed=0.8; the keys are those of "
         "jaxplace.sim.settings.SETTINGS (simulation, sampling and planner settings)",
     )
-    p.add_argument("--chunk", type=positive_int, default=128, help="trajectories per compiled batch (default 128)")
+    p.add_argument(
+        "--chunk", type=chunk, default=128, help=f"trajectories per compiled batch (default 128, at most {MAX_CHUNK})"
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
 
@@ -118,6 +133,7 @@ def run(args) -> int:
         approaches = inputs.approaches(args.approaches)
         values = inputs.overrides(args.set)
         check_output_dir(args.out, OUTPUT_FILES)
+        inputs.check_work(args.trajectories, approaches)
         envs, labels = inputs.environments(args.envs)
         protocol = inputs.protocol(values, envs)
         ev = evaluate(

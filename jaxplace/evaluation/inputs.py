@@ -6,6 +6,7 @@ before anything is compiled or simulated.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -56,6 +57,16 @@ def protocol(
 ) -> Protocol:
     """A checked ``settings.Protocol`` (``InputError`` naming the ``--set`` key)."""
     r = min((e.resolution for e in envs), default=0.25) if envs else 0.25
+    for key in ("lookahead", "snap_radius"):
+        if envs and (values or {}).get(key) is not None:
+            e = min(envs, key=lambda e: e.resolution * math.hypot(*e.shape))
+            diagonal = e.resolution * math.hypot(*e.shape)
+            if values[key] > diagonal:
+                raise InputError(
+                    f"must be at most the diagonal of the smallest map ({e.name!r}: {diagonal:.6g} m), "
+                    f"got {values[key]:g}",
+                    field=f"--set {key}",
+                )
     try:
         return settings_mod.protocol(values, resolution=r, base=base)
     except ValueError as e:
@@ -152,4 +163,35 @@ def interaction_matrix(value, where: str = "--interaction") -> np.ndarray:
         raise InputError(str(e), field=where) from None
 
 
-__all__ = ["approaches", "check_env", "environments", "interaction_matrix", "load_envs", "overrides", "protocol"]
+#: Host memory an evaluation keeps per trajectory and approach (metrics, the CSV row),
+#: and per trajectory (its padded arrays, sampling), in bytes: a generous estimate.
+BYTES_PER_RESULT, BYTES_PER_TRAJECTORY = 1024, 1024
+
+
+def check_work(trajectories, approaches_: tuple[str, ...]) -> None:
+    """Refuse (``InputError`` naming ``--trajectories``) a number of trajectories whose
+    results would not fit the machine's memory, before anything is allocated."""
+    from jaxplace.formats.memory import available_bytes, gib
+
+    if not isinstance(trajectories, int):
+        return
+    need = trajectories * (BYTES_PER_TRAJECTORY + BYTES_PER_RESULT * len(approaches_))
+    free = available_bytes()
+    if free is not None and need > free // 2:
+        raise InputError(
+            f"{trajectories:,} trajectories x {len(approaches_)} approaches need about {gib(need)} of memory, "
+            f"more than half of the {gib(free)} available; give fewer",
+            field="--trajectories",
+        )
+
+
+__all__ = [
+    "approaches",
+    "check_env",
+    "check_work",
+    "environments",
+    "interaction_matrix",
+    "load_envs",
+    "overrides",
+    "protocol",
+]

@@ -42,6 +42,8 @@ MOVINGAI_PASSABLE = set(".GS")
 #: Largest map side accepted (cells); the integer path lengths of the distance
 #: transform hold grids of up to 4096 x 4096.
 MAX_SIDE = 4096
+#: Accepted resolutions (metres per cell): from a millimetre grid to a kilometre grid.
+MIN_RESOLUTION, MAX_RESOLUTION = 1e-3, 1e3
 #: Keys of an environment file the loader uses.
 ENVIRONMENT_KEYS = ("name", "resolution", "map", "map_file", "objects", "waypoints")
 #: Keys kept as metadata (not used by the loader).
@@ -120,14 +122,15 @@ class Environment:
 # --------------------------------------------------------------------------- parsing
 
 
-def parse_rows(rows, where: Where) -> np.ndarray:
-    """Map rows of '#' (blocked) and '.' (free) -> bool [H, W]."""
+def parse_rows(rows, where: Where, *, quote: bool = True) -> np.ndarray:
+    """Map rows of '#' (blocked) and '.' (free) -> bool [H, W]. ``quote``: name a bad
+    character in the error (False for a map read from another file: an error message
+    never shows the contents of a file other than the one the user gave)."""
     if not isinstance(rows, list) or not rows:
         raise where.error("must be a non-empty list of strings")
     if len(rows) > MAX_SIDE:
         raise where.error(f"{len(rows)} rows; at most {MAX_SIDE} are supported")
     width = None
-    out = []
     for i, row in enumerate(rows):
         w = where.at(i)
         if not isinstance(row, str):
@@ -140,11 +143,14 @@ def parse_rows(rows, where: Where) -> np.ndarray:
             raise w.error(f"ragged map: row {i} has {len(row)} cells, row 0 has {width}")
         bad = set(row) - {"#", "."}
         if bad:
+            if not quote:
+                col = min(row.index(c) for c in bad)
+                raise w.error(f"column {col}: a character other than '#' (blocked) or '.' (free)")
             raise w.error(f"unknown map character {sorted(bad)[0]!r} (use '#' blocked, '.' free)")
-        out.append([c == "." for c in row])
     if width == 0:
         raise where.error("rows are empty")
-    return np.array(out, dtype=bool)
+    cells = np.frombuffer("".join(rows).encode("ascii"), np.uint8)  # only '#' and '.' by now
+    return (cells == ord(".")).reshape(len(rows), width)
 
 
 def load_map_file(path: Path, where: Where) -> np.ndarray:
@@ -166,8 +172,9 @@ def load_map_file(path: Path, where: Where) -> np.ndarray:
         rows = lines[start : start + h]
         if len(rows) != h or any(len(r) != w for r in rows):
             raise where.error(f"{str(path)!r}: expected {h} rows of {w} cells")
-        return np.array([[c in MOVINGAI_PASSABLE for c in r] for r in rows], dtype=bool)
-    return parse_rows([ln for ln in lines if ln.strip()], where)
+        cells = np.frombuffer("".join(rows).encode("latin-1", "replace"), np.uint8).reshape(h, w)
+        return np.isin(cells, np.frombuffer("".join(sorted(MOVINGAI_PASSABLE)).encode(), np.uint8))
+    return parse_rows([ln for ln in lines if ln.strip()], where, quote=False)
 
 
 def _map_path(text: str, where: Where, base_dir: Path | None, allow_outside: bool) -> Path:
@@ -223,7 +230,9 @@ def parse_environment(
     file's folder."""
     obj = as_dict(obj, where)
     check_keys(obj, ENVIRONMENT_KEYS + METADATA_KEYS + tuple(extra_keys), where)
-    resolution = number(require(obj, "resolution", where), where.at("resolution"), low=0.0, low_open=True)
+    resolution = number(
+        require(obj, "resolution", where), where.at("resolution"), low=MIN_RESOLUTION, high=MAX_RESOLUTION
+    )
     if "map" in obj and "map_file" in obj:
         raise where.at("map_file").error("give either 'map' or 'map_file', not both")
     if "map" in obj:
@@ -373,7 +382,9 @@ def stack_scenes(envs: list[Environment]):
 __all__ = [
     "ENVIRONMENT_KEYS",
     "Environment",
+    "MAX_RESOLUTION",
     "MAX_SIDE",
+    "MIN_RESOLUTION",
     "METADATA_KEYS",
     "OBJECT_KEYS",
     "default_waypoints",

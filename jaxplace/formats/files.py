@@ -78,7 +78,7 @@ def read_text(path, *, max_bytes: int = DEFAULT_MAX_BYTES, field: str | None = N
 
 
 def _error(path, message: str) -> InputError:
-    return InputError(message, file=str(path), field="--out")
+    return InputError(message, file=str(path) or None, field="--out")
 
 
 def _writable_ancestor(path, folder: Path) -> None:

@@ -13,13 +13,18 @@ A scenario is the environment format of ``jaxplace.environment`` (``resolution``
                                                                 # FieldConfig field
 
 A file holds one scenario object or ``{"scenarios": [...]}``. Every bad input raises
-``InputError`` naming the file, the scenario index and the field. A person or robot
+``InputError`` naming the file, the scenario index and the field, before anything is
+computed. Each number has a range (``params.RANGES``; ``lookahead`` and
+``snap_radius`` at most the map's diagonal, ``n_max`` at most ``params.MAX_N_MAX``,
+``theta`` within ``MAX_THETA``, ``speed`` at most ``MAX_SPEED``). A person or robot
 cell on a blocked cell is not an input error: it is snapped (SPEC 5) and may make
 the scenario invalid, which ``plan_scenarios`` reports with a reason.
 
-``plan_scenarios`` plans any list of scenarios in one batch: maps of different sizes
-and object counts are padded together, fields are computed by one vmapped
-``prepare``, and the planner runs once per distinct ``n_max``.
+``plan_scenarios`` plans any list of scenarios in batches: the fields of each
+distinct map, resolution, object cells and field settings are computed once
+(scenarios that share a map share them), scenarios are planned in chunks whose
+memory stays under ``CHUNK_BYTES``, and a map whose fields alone do not fit the
+machine's memory is refused before anything is computed.
 """
 
 from __future__ import annotations
@@ -33,11 +38,12 @@ import jax
 import numpy as np
 
 from jaxplace.errors import InputError, Where
-from jaxplace.formats.environment import Environment, parse_cell, parse_class, parse_environment, stack_scenes
+from jaxplace.formats.environment import Environment, padded_arrays, parse_cell, parse_class, parse_environment
 from jaxplace.formats.jsonio import as_dict, check_keys, describe, number, read_json, require
+from jaxplace.formats.memory import available_bytes, gib
 from jaxplace.interaction import CLASS_INDEX, CLASSES, NUM_CLASSES, check_interaction, default_help, uniform_interaction
-from jaxplace.padding import MAP_BUCKET, OBJECT_BUCKET, batch_size, pad_axis, round_up
-from jaxplace.params import FIELD_NAMES, N_MAX, PARAM_NAMES, FieldConfig, Params
+from jaxplace.padding import MAP_BUCKET, OBJECT_BUCKET, batch_size, round_up
+from jaxplace.params import FIELD_NAMES, MAX_N_MAX, N_MAX, PARAM_NAMES, RANGES, FieldConfig, Params
 from jaxplace.planner import (
     NOTHING_REACHABLE,
     PERSON_NOT_SNAPPED,
@@ -59,19 +65,16 @@ ROBOT_KEYS = ("cell",)
 MODEL_KEYS = ("classes", "matrix")
 ROW_SUM_ATOL = 1e-4  # as interaction.check_interaction
 
-#: Allowed range of each override: (lower bound, lower bound inclusive, upper bound or None).
-PARAM_BOUNDS: dict[str, tuple[float, bool, float | None]] = {
-    "eps_a": (0.0, False, None),
-    "eps_t": (0.0, False, None),
-    "alpha_a": (0.0, True, None),
-    "alpha_t": (0.0, True, None),
-    "away_angle": (0.0, True, math.pi),
-    "f_update": (0.0, False, None),
-    "min_speed": (0.0, False, None),
-    "lookahead": (0.0, True, None),
-    "snap_radius": (0.0, True, None),
-    "eps_d": (0.0, False, None),
-}
+#: Allowed range of each override: (lower bound, lower bound inclusive, upper bound).
+PARAM_BOUNDS: dict[str, tuple[float, bool, float | None]] = {k: (lo, not op, hi) for k, (lo, op, hi) in RANGES.items()}
+#: Largest ``|theta|`` accepted (rad): float32 still resolves a milliradian there.
+MAX_THETA = 1e4
+#: Fastest person accepted (m/s).
+MAX_SPEED = 100.0
+#: Memory one batch of ``plan_scenarios`` may take (bytes): fields and intermediates.
+CHUNK_BYTES = 512 * 1024**2
+#: Most scenes prepared, and most scenarios planned, in one compiled call.
+MAX_PREPARE_CHUNK, MAX_PLAN_CHUNK = 256, 1024
 
 
 @dataclass(frozen=True)
@@ -90,6 +93,8 @@ class Scenario:
     params: Params = Params()
     config: FieldConfig = FieldConfig()
     n_max: int = N_MAX
+    file: str | None = None  # where it was read (for errors found while planning)
+    index: int | None = None  # its index in that file
 
 
 # --------------------------------------------------------------------------- parsing
@@ -164,7 +169,7 @@ def parse_params(obj, where: Where) -> tuple[Params, FieldConfig, int]:
     for key, value in obj.items():
         wk = where.at(key)
         if key == "n_max":
-            n_max = number(value, wk, integer=True, low=1)
+            n_max = number(value, wk, integer=True, low=1, high=MAX_N_MAX)
         elif key == "eps_d" and value is None:
             c[key] = None
         else:
@@ -173,17 +178,37 @@ def parse_params(obj, where: Where) -> tuple[Params, FieldConfig, int]:
     return Params(**p), FieldConfig(**c), n_max
 
 
-def parse_scenario(obj, where: Where, base_dir: Path | None = None) -> Scenario:
-    """One scenario from its JSON object (see module doc). Raises ``InputError``."""
+def _check_map_lengths(params: dict, config: FieldConfig, env: Environment, where: Where) -> None:
+    """``lookahead`` and ``snap_radius``, where the file gives them, at most the map's diagonal."""
+    h, w = env.shape
+    diagonal = env.resolution * math.hypot(h, w)
+    for key in ("lookahead", "snap_radius"):
+        if key in params and getattr(config, key) > diagonal:
+            raise where.at(key).error(
+                f"must be at most the map's diagonal, {diagonal:.6g} m ({h} x {w} cells of {env.resolution:g} m), "
+                f"got {getattr(config, key):g}"
+            )
+
+
+def parse_scenario(obj, where: Where, base_dir: Path | None = None, *, allow_outside: bool = False) -> Scenario:
+    """One scenario from its JSON object (see module doc). Raises ``InputError``.
+    ``allow_outside``: read a ``map_file`` outside the file's folder."""
     obj = as_dict(obj, where)
-    env = parse_environment(obj, where, base_dir, name=f"scenario {where.scenario}", extra_keys=SCENARIO_KEYS)
+    env = parse_environment(
+        obj,
+        where,
+        base_dir,
+        name=f"scenario {where.scenario}",
+        extra_keys=SCENARIO_KEYS,
+        allow_outside=allow_outside,
+    )
 
     wh = where.at("human")
     human = as_dict(require(obj, "human", where), wh)
     check_keys(human, HUMAN_KEYS, wh)
     cell = parse_cell(require(human, "cell", wh), wh.at("cell"), env.shape)
-    theta = number(require(human, "theta", wh), wh.at("theta"))
-    speed = _bounded(require(human, "speed", wh), wh.at("speed"), 0.0, True, None)
+    theta = number(require(human, "theta", wh), wh.at("theta"), low=-MAX_THETA, high=MAX_THETA)
+    speed = _bounded(require(human, "speed", wh), wh.at("speed"), 0.0, True, MAX_SPEED)
     last_object = last_class = -1
     if human.get("last_object") is not None and human.get("last_class") is not None:
         raise wh.at("last_class").error("give either 'last_object' or 'last_class', not both")
@@ -209,6 +234,7 @@ def parse_scenario(obj, where: Where, base_dir: Path | None = None) -> Scenario:
     params, config, n_max = Params(), FieldConfig(), N_MAX
     if obj.get("params") is not None:
         params, config, n_max = parse_params(obj["params"], where.at("params"))
+        _check_map_lengths(obj["params"], config, env, where.at("params"))
     return Scenario(
         env=env,
         person_cell=cell,
@@ -222,10 +248,14 @@ def parse_scenario(obj, where: Where, base_dir: Path | None = None) -> Scenario:
         params=params,
         config=config,
         n_max=n_max,
+        file=where.file,
+        index=where.scenario,
     )
 
 
-def parse_scenarios(obj, file: str | None = None, base_dir: Path | None = None) -> list[Scenario]:
+def parse_scenarios(
+    obj, file: str | None = None, base_dir: Path | None = None, *, allow_outside: bool = False
+) -> list[Scenario]:
     """A file's JSON: one scenario object, or ``{"scenarios": [...]}``."""
     top = Where(file=file)
     if not isinstance(obj, dict):
@@ -237,13 +267,17 @@ def parse_scenarios(obj, file: str | None = None, base_dir: Path | None = None) 
             raise top.at("scenarios").error("must be a non-empty list of scenario objects")
     else:
         items = [obj]
-    return [parse_scenario(s, Where(file=file, scenario=i), base_dir) for i, s in enumerate(items)]
+    return [
+        parse_scenario(s, Where(file=file, scenario=i), base_dir, allow_outside=allow_outside)
+        for i, s in enumerate(items)
+    ]
 
 
-def load_scenarios(path) -> list[Scenario]:
-    """Parse a scenario file; ``map_file`` paths are relative to it."""
+def load_scenarios(path, *, allow_outside: bool = False) -> list[Scenario]:
+    """Parse a scenario file; ``map_file`` paths are relative to it and must stay in
+    its folder unless ``allow_outside``."""
     path = Path(path)
-    return parse_scenarios(read_json(path), str(path), path.parent)
+    return parse_scenarios(read_json(path), str(path), path.parent, allow_outside=allow_outside)
 
 
 # --------------------------------------------------------------------------- batching
@@ -281,9 +315,10 @@ def _stack_observation(scenarios: list[Scenario]) -> Observation:
     )
 
 
-def _static_bounds(scenarios: list[Scenario]) -> dict:
-    """``prepare``'s static bounds covering every scenario (larger bounds change nothing)."""
-    sizes = [static_sizes(s.config, [s.env.resolution]) for s in scenarios]
+def _static_bounds(scenarios: list[Scenario], shape: tuple[int, int]) -> dict:
+    """``prepare``'s static bounds covering every scenario (larger bounds change
+    nothing), capped by what a grid of ``shape`` can use (``static_sizes``)."""
+    sizes = [static_sizes(s.config, [s.env.resolution], shape) for s in scenarios]
     return {k: max(sz[k] for sz in sizes) for k in ("max_steps", "snap_cells")}
 
 
@@ -294,10 +329,27 @@ def prepare_batch(scene: Scene, config: FieldConfig, *, max_steps: int, snap_cel
 
 
 @partial(jax.jit, static_argnames=("n_max",))
-def _plan_group(params: Params, scene: Scene, fields: Fields, model: Model, obs: Observation, *, n_max: int) -> Plan:
-    # = planner.plan_batch; vmapped here over the five pytrees only, so the call does
-    # not depend on plan's optional trailing arguments.
-    return jax.vmap(partial(plan, n_max=n_max))(params, scene, fields, model, obs)
+def _plan_indexed(
+    params: Params,
+    scenes: Scene,
+    fields: Fields,
+    obj_class,
+    obj_help,
+    model: Model,
+    obs: Observation,
+    which,
+    *,
+    n_max: int,
+) -> Plan:
+    """``planner.plan`` for a batch of scenarios that share prepared scenes: scenario
+    ``b`` uses scene and fields ``which[b]`` with its own object classes and help
+    flags (the fields depend on neither), parameters, model and observation."""
+
+    def one(p, i, cls, helps, m, o):
+        scene = jax.tree.map(lambda x: x[i], scenes)._replace(obj_class=cls, obj_help=helps)
+        return plan(p, scene, jax.tree.map(lambda x: x[i], fields), m, o, n_max=n_max)
+
+    return jax.vmap(one)(params, which, obj_class, obj_help, model, obs)
 
 
 def _reason(s: Scenario, status: int) -> str:
@@ -312,55 +364,130 @@ def _reason(s: Scenario, status: int) -> str:
     return "invalid observation"
 
 
-def _pad_scene(scene: Scene) -> Scene:
-    """A stacked host ``Scene`` padded to bucketed map and object sizes (blocked
-    cells, invalid objects: no result changes)."""
-    _, h, w = scene.free.shape
-    k = scene.obj_class.shape[1]
-    hh, ww, kk = round_up(h, MAP_BUCKET), round_up(w, MAP_BUCKET), round_up(k, OBJECT_BUCKET)
-    return Scene(
-        pad_axis(pad_axis(scene.free, 1, hh, False), 2, ww, False),
-        scene.resolution,
-        pad_axis(scene.obj_cell, 1, kk, 0),
-        pad_axis(scene.obj_class, 1, kk, 0),
-        pad_axis(scene.obj_valid, 1, kk, False),
-        pad_axis(scene.obj_help, 1, kk, -1),
+def _bucket(env: Environment) -> tuple[int, int, int]:
+    """The padded ``(H, W, K)`` an environment is planned at (``padding`` buckets)."""
+    h, w = env.shape
+    return round_up(h, MAP_BUCKET), round_up(w, MAP_BUCKET), round_up(max(env.num_objects, 1), OBJECT_BUCKET)
+
+
+def field_bytes(h: int, w: int, k: int) -> int:
+    """Bytes of one scene's ``Fields``: three float32 ``[K, H, W]`` fields and two
+    int32 ``[H, W]`` maps."""
+    return 12 * k * h * w + 8 * h * w
+
+
+#: Peak memory of preparing one scene, and of planning one scenario, in units of its
+#: ``field_bytes`` (the distance transform's state and the heading walk's carry; the
+#: gathered fields and the utility map).
+PREPARE_FACTOR, PLAN_FACTOR = 4, 2
+
+
+def _field_key(s: Scenario) -> tuple:
+    """What a scenario's fields depend on: map, resolution, object cells and field
+    settings (not classes, help flags, parameters or the observation)."""
+    c = s.config
+    eps_d = s.env.resolution if c.eps_d is None else c.eps_d
+    f32 = np.float32
+    return (
+        s.env.shape,
+        np.packbits(s.env.free).tobytes(),
+        float(f32(s.env.resolution)),
+        np.asarray(s.env.obj_cell, np.int32).tobytes(),
+        float(f32(c.lookahead)),
+        float(f32(c.snap_radius)),
+        float(f32(eps_d)),
     )
 
 
-def _take(x, rows: np.ndarray):
-    return x[rows]
+def _chunks(items: list, size: int) -> list[list]:
+    return [items[i : i + size] for i in range(0, len(items), size)]
 
 
-def plan_scenarios(scenarios: list[Scenario]) -> list[dict]:
-    """Plan every scenario in one padded batch; results in input order.
+def _padded(rows: list, size: int) -> list:
+    return rows + [rows[0]] * (size - len(rows))
+
+
+def _check_memory(scenarios: list[Scenario], shape: tuple[int, int, int], budget: int) -> None:
+    """Refuse a map whose fields alone would not fit the machine's memory."""
+    need = PREPARE_FACTOR * field_bytes(*shape)
+    free = available_bytes()
+    if free is not None and need > free:
+        s = scenarios[0]
+        h, w, k = shape
+        raise InputError(
+            f"planning this map needs about {gib(need)} of memory ({k} objects x {h} x {w} cells), "
+            f"more than the {gib(free)} available",
+            file=s.file,
+            scenario=s.index,
+            field="map",
+        )
+
+
+def plan_scenarios(scenarios: list[Scenario], *, chunk_bytes: int = CHUNK_BYTES) -> list[dict]:
+    """Plan every scenario; results in input order.
 
     Each result: ``valid``, ``belief`` (``n_max`` lists of the scenario's own ``K``
     objects), ``w`` (``n_max``), ``target`` ``[row, col]``, ``utility_max``; an invalid
-    scenario has ``null`` for these and a ``reason``. The fields of all scenarios are
-    computed in one call; the planner runs once per distinct ``n_max``.
+    scenario has ``null`` for these and a ``reason``. Scenarios are grouped by padded
+    map size; within a group the fields of each distinct map, resolution, object
+    cells and field settings are computed once, in chunks of at most
+    ``MAX_PREPARE_CHUNK`` scenes, and the scenarios using them are planned in chunks of
+    at most ``MAX_PLAN_CHUNK``, each chunk sized to take at most ``chunk_bytes``. So
+    memory is flat in the number of scenarios that share a map. ``InputError`` for a
+    map too large for the machine's memory and for a result that is not finite.
     """
     if not scenarios:
         return []
-    padded = list(scenarios) + [scenarios[0]] * (batch_size(len(scenarios)) - len(scenarios))
-    scene = _pad_scene(stack_scenes([s.env for s in padded]))
-    fields = prepare_batch(scene, _stack_config(padded), **_static_bounds(scenarios))
-    batch = (_stack_params(padded), scene, fields, _stack_model(padded), _stack_observation(padded))
-
     results: list[dict | None] = [None] * len(scenarios)
-    n_maxes = np.array([s.n_max for s in scenarios])
-    groups = np.unique(n_maxes).tolist()
-    for n_max in groups:
-        idx = np.flatnonzero(n_maxes == n_max)
-        if len(groups) == 1:
-            args = batch
-        else:
-            rows = np.concatenate([idx, np.full(batch_size(idx.size) - idx.size, idx[0])])
-            args = jax.tree.map(partial(_take, rows=rows), batch)
-        plans = jax.device_get(_plan_group(*args, n_max=n_max))
-        for row, i in enumerate(idx.tolist()):
-            results[i] = _result(scenarios[i], plans, row)
+    groups: dict[tuple, dict[tuple, list[int]]] = {}
+    for i, s in enumerate(scenarios):
+        groups.setdefault(_bucket(s.env), {}).setdefault(_field_key(s), []).append(i)
+    for shape, by_key in groups.items():
+        members = list(by_key.values())  # per distinct fields: its scenarios
+        _check_memory([scenarios[m[0]] for m in members], shape, chunk_bytes)
+        per = field_bytes(*shape)
+        prep_chunk = max(1, min(MAX_PREPARE_CHUNK, chunk_bytes // (PREPARE_FACTOR * per)))
+        plan_chunk = max(1, min(MAX_PLAN_CHUNK, chunk_bytes // (PLAN_FACTOR * per)))
+        for part in _chunks(members, prep_chunk):
+            _plan_part(scenarios, part, shape, prep_chunk if len(members) > prep_chunk else None, plan_chunk, results)
     return results
+
+
+def _plan_part(scenarios, part: list[list[int]], shape, prep_size: int | None, plan_chunk: int, results) -> None:
+    """Prepare the distinct scenes of ``part`` (one list of scenario indices each) and
+    plan all their scenarios into ``results``."""
+    h, w, k = shape
+    firsts = [scenarios[m[0]] for m in part]
+    size = prep_size or batch_size(len(firsts))
+    unique = _padded(firsts, size)
+    scenes = Scene(*(np.stack(x) for x in zip(*(padded_arrays(s.env, (h, w), k) for s in unique))))
+    fields = prepare_batch(scenes, _stack_config(unique), **_static_bounds(firsts, (h, w)))
+    which = {i: u for u, m in enumerate(part) for i in m}
+    rows = sorted(which)
+    by_n_max: dict[int, list[int]] = {}
+    for i in rows:
+        by_n_max.setdefault(scenarios[i].n_max, []).append(i)
+    for n_max, idx in by_n_max.items():
+        many = len(idx) > plan_chunk
+        for chunk in _chunks(idx, plan_chunk):
+            batch = _padded(chunk, plan_chunk if many else batch_size(len(chunk)))
+            group = [scenarios[i] for i in batch]
+            arrays = [padded_arrays(s.env, (h, w), k) for s in group]
+            plans = jax.device_get(
+                _plan_indexed(
+                    _stack_params(group),
+                    scenes,
+                    fields,
+                    np.stack([a[3] for a in arrays]),
+                    np.stack([a[5] for a in arrays]),
+                    _stack_model(group),
+                    _stack_observation(group),
+                    np.array([which[i] for i in batch], np.int32),
+                    n_max=n_max,
+                )
+            )
+            for row, i in enumerate(chunk):
+                results[i] = _result(scenarios[i], plans, row)
 
 
 def _result(s: Scenario, plans: Plan, row: int) -> dict:
@@ -374,23 +501,35 @@ def _result(s: Scenario, plans: Plan, row: int) -> dict:
             "reason": _reason(s, int(plans.status[row])),
         }
     k = s.env.num_objects
+    belief = np.asarray(plans.belief[row, :, :k], np.float64)
+    w = np.asarray(plans.w[row], np.float64)
+    umax = float(plans.utility_max[row])
+    if not (np.isfinite(belief).all() and np.isfinite(w).all() and math.isfinite(umax)):
+        raise InputError(
+            "the plan is not finite (NaN or infinite belief, w or utility): the parameters take float32 out of range",
+            file=s.file,
+            scenario=s.index,
+            field="params",
+        )
     return {
         "valid": True,
-        "belief": np.asarray(plans.belief[row, :, :k], np.float64).tolist(),
-        "w": np.asarray(plans.w[row], np.float64).tolist(),
+        "belief": belief.tolist(),
+        "w": w.tolist(),
         "target": [int(v) for v in plans.target[row]],
-        "utility_max": float(plans.utility_max[row]),
+        "utility_max": umax,
     }
 
 
-def plan_file(path) -> dict:
+def plan_file(path, *, allow_outside: bool = False) -> dict:
     """``{"results": [...]}`` for a scenario file (what ``jaxplace plan`` writes)."""
-    return {"results": plan_scenarios(load_scenarios(path))}
+    return {"results": plan_scenarios(load_scenarios(path, allow_outside=allow_outside))}
 
 
 __all__ = [
     "InputError",
+    "CHUNK_BYTES",
     "Scenario",
+    "field_bytes",
     "load_scenarios",
     "parse_interaction_model",
     "parse_params",

@@ -59,7 +59,7 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 
-from jaxplace.params import N_MAX, FieldConfig, Params
+from jaxplace.params import MAX_N_MAX, N_MAX, RANGES, FieldConfig, Params
 
 #: Largest number of simulation steps of one trajectory.
 MAX_STEPS = 10**6
@@ -148,22 +148,26 @@ def _s(group, kind, low, low_open, high, doc):
     return Setting(group, kind, low, low_open, high, doc)
 
 
+def _p(group, key, doc, high=None):
+    """A planner or field setting: its range from ``params.RANGES`` (tightened to ``high``)."""
+    low, low_open, top = RANGES[key]
+    return Setting(group, float, low, low_open, top if high is None else min(top, high), doc)
+
+
 #: Every setting a user can change, by key (``--set KEY=VALUE``, sweep grids).
 SETTINGS: dict[str, Setting] = {
     # planner (dynamic)
-    "eps_a": _s("planner", float, 0.0, True, None, "rad, angle regulariser of the likelihood"),
-    "eps_t": _s("planner", float, 0.0, True, None, "s, time regulariser of the likelihood"),
-    "alpha_a": _s("planner", float, 0.0, False, None, "exponent of the angle term"),
-    "alpha_t": _s("planner", float, 0.0, False, None, "exponent of the time term"),
-    "away_angle": _s("planner", float, 0.0, False, math.pi, "rad, 'moving away' threshold"),
-    "min_speed": _s("planner", float, 0.0, True, None, "m/s, speed floor of the observation"),
-    "f_update": _s(
-        "planner", float, 0.0, True, 100.0, "Hz, planner update rate (also sets the loop's steps per update)"
-    ),
-    # fields (dynamic, baked into the world)
-    "lookahead": _s("fields", float, 0.0, False, 100.0, "m, theta_opt lookahead"),
-    "snap_radius": _s("fields", float, 0.0, False, 100.0, "m, how far a position off the free space is snapped"),
-    "eps_d": _s("fields", float, 0.0, True, None, "m, utility regulariser (default: one cell)"),
+    "eps_a": _p("planner", "eps_a", "rad, angle regulariser of the likelihood"),
+    "eps_t": _p("planner", "eps_t", "s, time regulariser of the likelihood"),
+    "alpha_a": _p("planner", "alpha_a", "exponent of the angle term"),
+    "alpha_t": _p("planner", "alpha_t", "exponent of the time term"),
+    "away_angle": _p("planner", "away_angle", "rad, 'moving away' threshold"),
+    "min_speed": _p("planner", "min_speed", "m/s, speed floor of the observation"),
+    "f_update": _p("planner", "f_update", "Hz, planner update rate (also sets the loop's steps per update)", 100.0),
+    # fields (dynamic, baked into the world; also at most the smallest map's diagonal)
+    "lookahead": _p("fields", "lookahead", "m, theta_opt lookahead", 100.0),
+    "snap_radius": _p("fields", "snap_radius", "m, how far a position off the free space is snapped", 100.0),
+    "eps_d": _p("fields", "eps_d", "m, utility regulariser (default: one cell)"),
     # sim (dynamic)
     "robot_speed": _s("sim", float, 0.0, True, 100.0, "m/s, robot top speed"),
     "assist_radius": _s("sim", float, 0.0, False, None, "m, distance at which the robot counts as there"),
@@ -173,7 +177,7 @@ SETTINGS: dict[str, Setting] = {
     # static
     "dt": _s("static", float, 1e-3, False, 10.0, "s, simulation step"),
     "max_time": _s("static", float, 0.0, True, None, "s, horizon of one trajectory"),
-    "n_max": _s("static", int, 1, False, 64, "planner horizon"),
+    "n_max": _s("static", int, 1, False, MAX_N_MAX, "planner horizon"),
     # sampling (host)
     "speed_mean": _s("sampling", float, 0.0, True, 100.0, "m/s, mean walking speed"),
     "speed_std": _s("sampling", float, 0.0, False, None, "m/s, std of the walking speed"),
@@ -247,7 +251,9 @@ def protocol(values: dict | None = None, *, resolution: float = 0.25, base: Prot
     spu = int(round(spu))
     steps = int(round(flat["max_time"] / flat["dt"]))
     if steps > MAX_STEPS:
-        raise ValueError(f"max_time: max_time / dt = {steps} steps is more than {MAX_STEPS}")
+        raise ValueError(
+            f"max_time: max_time / dt = {flat['max_time'] / flat['dt']:.3g} steps is more than {MAX_STEPS}"
+        )
     if steps < 1:
         raise ValueError(f"max_time: must be at least one step of dt = {flat['dt']:g} s")
     n_up = int(math.ceil(steps / spu - 1e-9))
