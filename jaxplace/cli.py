@@ -5,6 +5,8 @@ scenario file (see ``jaxplace.formats.scenario``) in batches; JSON ``{"results":
 to OUT or stdout; ``map_file`` paths must stay inside FILE's folder unless
 ``--allow-outside-maps``. ``jaxplace demo [--out PNG]``: the built-in demo figure. ``jaxplace evaluate``:
 the closed-loop comparison of the paper's Table I (``jaxplace.evaluation``).
+``jaxplace convert-plan``: a floor-plan image to an environment file
+(``jaxplace.convert_plan``).
 
 Bad input prints one line ``jaxplace: error: ...`` on stderr and exits with status
 2, without a traceback and without leaving an output file. The command prints
@@ -65,6 +67,9 @@ def build_parser() -> argparse.ArgumentParser:
     from jaxplace.evaluation.cli import add_parser as add_evaluate
 
     add_evaluate(sub)  # it sets its own ``func``
+    from jaxplace.convert_plan import add_parser as add_convert_plan
+
+    add_convert_plan(sub)  # it sets its own ``func``
     return parser
 
 

@@ -42,6 +42,7 @@ LAYERS = {
     "sim": 3,
     "evaluation": 4,
     "cli": 5,
+    "convert_plan": 5,
     "demo": 5,
     "plots": 5,
 }

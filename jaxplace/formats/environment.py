@@ -47,7 +47,16 @@ MIN_RESOLUTION, MAX_RESOLUTION = 1e-3, 1e3
 #: Keys of an environment file the loader uses.
 ENVIRONMENT_KEYS = ("name", "resolution", "map", "map_file", "objects", "waypoints")
 #: Keys kept as metadata (not used by the loader).
-METADATA_KEYS = ("description", "source", "metres_per_pixel", "sensor_ids", "dropped_sensors", "rooms", "doors")
+METADATA_KEYS = (
+    "description",
+    "source",
+    "metres_per_pixel",
+    "sensor_ids",
+    "dropped_sensors",
+    "sealed_rooms",
+    "rooms",
+    "doors",
+)
 #: Keys of an object.
 OBJECT_KEYS = ("class", "cell", "name", "help", "snapped_m")
 #: Detour waypoints made for an environment that lists none.

@@ -20,6 +20,16 @@ Outputs:
   removed by the next run into the same target.
 
 Every failure raises ``InputError`` naming the path and ``--out``.
+
+**Test-only hook.** ``JAXPLACE_TEST_KILL_AT=<point>`` in the environment makes
+``write_folder`` kill its own process (``SIGKILL``, as a power cut or an OOM kill
+would) at that point of the commit: ``written`` (the new set complete in its
+temporary folder, nothing committed), ``committed`` (the new set in place, the old
+set not yet deleted) or ``aside`` (the fallback without an atomic exchange: the old
+set renamed aside, the new one not yet in place). ``JAXPLACE_TEST_NO_EXCHANGE=1``
+forces that fallback. ``tests/test_outputs.py`` kills ``jaxplace evaluate`` this way
+and checks that the folder holds the old set or the new one, never a mix. Nothing
+else reads these variables.
 """
 
 from __future__ import annotations
@@ -29,6 +39,7 @@ import ctypes.util
 import os
 import secrets
 import shutil
+import signal
 import stat
 from pathlib import Path
 
@@ -203,10 +214,20 @@ def save_figure(fig, path, dpi: int = 150) -> None:
 
 _RENAME_EXCHANGE = 2
 _AT_FDCWD = -100
+#: Environment variables of the test-only hook (module doc).
+KILL_AT_ENV, NO_EXCHANGE_ENV = "JAXPLACE_TEST_KILL_AT", "JAXPLACE_TEST_NO_EXCHANGE"
+
+
+def _kill_point(name: str) -> None:
+    """The test-only hook (module doc): die here if asked to."""
+    if os.environ.get(KILL_AT_ENV) == name:
+        os.kill(os.getpid(), signal.SIGKILL)
 
 
 def _exchange(a: Path, b: Path) -> bool:
     """Swap two paths atomically (Linux ``renameat2``); False where unsupported."""
+    if os.environ.get(NO_EXCHANGE_ENV) == "1":
+        return False
     try:
         libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
         fn = libc.renameat2
@@ -263,15 +284,19 @@ def write_folder(out, files: dict[str, str | bytes], names=None) -> None:
                 f.flush()
                 os.fsync(f.fileno())
         os.chmod(new, 0o777 & ~_umask())
+        _kill_point("written")
         if not target.exists():
             os.rename(new, target)
             return
         if _exchange(new, target):
+            _kill_point("committed")
             shutil.rmtree(new, ignore_errors=True)  # the old set, now under the temporary name
             return
         old = _tmp_name(target, "old", ".part")
         os.rename(target, old)
+        _kill_point("aside")
         os.rename(new, target)
+        _kill_point("committed")
         shutil.rmtree(old, ignore_errors=True)
     except OSError as e:
         shutil.rmtree(new, ignore_errors=True)

@@ -11,6 +11,13 @@ Everything plan-specific is data; this module is the same for every plan:
   binary closing of the dark pixels (``bridge_px`` square) count as wall. Optional extra wall
   segments (``extra_walls_px``: ``[[x0, y0, x1, y1], ...]`` pixels) are drawn in, e.g.
   to close an exterior gap.
+- **Doors.** Plans draw door frames across doorways and door-swing arcs into the
+  rooms; counted as walls they seal every room. Strokes thinner than
+  ``min_wall_thickness_px`` (a binary opening of the dark pixels with a disk of that
+  diameter: walls are thick, frames and arcs are lines) are not walls, and doorways
+  can be given as data (``doorways_px``: ``[[x0, y0, x1, y1], ...]`` pixel rectangles
+  that are never wall). A lighter grey for frames than for walls is handled by
+  ``dark_threshold`` (only darker pixels can be walls).
 - **Scale**: ``metres_per_pixel`` is stated by the caller (for subject 1 it is chosen
   from door widths; see ``envs/data/mitlab/scale.json``). The wall mask is resampled
   to cells of ``resolution`` metres: ``px = resolution / metres_per_pixel`` pixels per
@@ -19,16 +26,22 @@ Everything plan-specific is data; this module is the same for every plan:
   stays open.
 - **Outside the home**: free cells 4-connected to the map border are blocked (flood
   fill from the border), and so is every free region other than the largest one (the
-  home), so every free cell is reachable from every other.
+  home), so every free cell is reachable from every other. Enclosed regions other than
+  the home of at least ``min_room_m2`` are *sealed rooms*: they are reported
+  (``Conversion.sealed``, with the sensors inside them), not silently dropped; a
+  sensor in one is snapped into the home, typically far, which ``jaxplace
+  convert-plan`` refuses (``--max-snap``).
 - **Objects** sit at the sensor positions (pixel table ``sensor_id,x,y[,note]``, lines
   starting with ``#`` are comments) and are moved to the nearest free cell of the home
   (by Euclidean distance from the sensor to the cell centre): a person stands there
   to use it. Classes come from a mapping table ``sensor_id,room,object,class,reason``;
-  an empty class drops the sensor (the reason is kept and reported).
+  an empty class drops the sensor (the reason is kept and reported). How far each
+  object moved is ``Conversion.shift_m`` (the environment file's ``snapped_m``).
 """
 
 from __future__ import annotations
 
+import io
 import math
 from pathlib import Path
 from typing import NamedTuple
@@ -38,7 +51,8 @@ from scipy import ndimage
 
 from jaxplace import grid
 from jaxplace.errors import InputError
-from jaxplace.formats.environment import Environment
+from jaxplace.formats.environment import MAX_SIDE, Environment
+from jaxplace.formats.files import read_bytes
 from jaxplace.formats.tables import read_rows
 from jaxplace.interaction import CLASS_INDEX, CLASSES
 
@@ -55,6 +69,21 @@ class Sensor(NamedTuple):
     reason: str
 
 
+class SealedRoom(NamedTuple):
+    """An enclosed free region other than the home: no doorway joins it to the home."""
+
+    cells: int  # free cells
+    area_m2: float
+    rows: tuple[int, int]  # first and last row (cells)
+    cols: tuple[int, int]  # first and last column (cells)
+    sensors: tuple[str, ...]  # kept sensors whose position lies in it
+
+    def describe(self) -> str:
+        where = f"rows {self.rows[0]}-{self.rows[1]}, cols {self.cols[0]}-{self.cols[1]}"
+        held = f"holding sensor(s) {', '.join(self.sensors)}" if self.sensors else "holding no sensor"
+        return f"sealed room at {where} ({self.area_m2:.1f} m2, {self.cells} cells), {held}"
+
+
 class Conversion(NamedTuple):
     """The result of ``convert_plan``: the environment and what happened on the way."""
 
@@ -65,6 +94,8 @@ class Conversion(NamedTuple):
     wall_px: np.ndarray  # bool [Hpx, Wpx]: the wall mask used
     px_per_cell: float
     sensors: tuple[Sensor, ...]  # the kept sensors, per object
+    sealed: tuple[SealedRoom, ...] = ()  # enclosed regions left out of the home
+    sealed_mask: np.ndarray | None = None  # bool [h, w]: their cells
 
 
 # --------------------------------------------------------------------------- tables
@@ -111,17 +142,40 @@ def read_sensor_table(sensors_px_csv, class_map_csv) -> list[Sensor]:
 # --------------------------------------------------------------------------- image -> grid
 
 
+#: Largest plan image read (pixels).
+MAX_IMAGE_PIXELS = 64 * 1024 * 1024
+
+
 def read_image(path) -> np.ndarray:
-    """RGB pixels, uint8 [H, W, 3] (alpha composited on white)."""
+    """RGB pixels, uint8 [H, W, 3] (alpha composited on white). Only a regular file
+    (``files.read_bytes``) of at most ``MAX_IMAGE_PIXELS`` pixels is decoded."""
     from PIL import Image
 
+    data = read_bytes(path, max_bytes=256 * 1024 * 1024)
     try:
-        im = Image.open(path)
-    except OSError as e:
-        raise InputError(f"cannot read the plan image: {e}", file=str(path)) from None
+        im = Image.open(io.BytesIO(data))
+        w, h = im.size
+        if w * h > MAX_IMAGE_PIXELS:
+            raise InputError(
+                f"the plan image has {w} x {h} pixels; at most {MAX_IMAGE_PIXELS} are read", file=str(path)
+            )
+        im.load()
+    except InputError:
+        raise
+    except Exception as e:  # PIL raises many kinds (OSError, SyntaxError, DecompressionBombError, ...)
+        raise InputError(f"cannot read the plan image ({type(e).__name__})", file=str(path)) from None
     rgba = np.asarray(im.convert("RGBA"), dtype=np.float64)
     a = rgba[..., 3:] / 255.0
     return np.round(rgba[..., :3] * a + 255.0 * (1.0 - a)).astype(np.uint8)
+
+
+def disk(diameter: int) -> np.ndarray:
+    """A digital disk ``diameter`` pixels across: the pixel centres within
+    ``(diameter - 1) / 2`` of the middle (3: a plus; 5: a 5 x 5 disk). Bool [d, d]."""
+    d = int(diameter)
+    c = (d - 1) / 2.0
+    y, x = np.mgrid[:d, :d]
+    return (y - c) ** 2 + (x - c) ** 2 <= c**2 + 1e-9
 
 
 def wall_mask(
@@ -130,12 +184,16 @@ def wall_mask(
     max_chroma: int = 40,
     min_wall_extent_px: int = 15,
     bridge_px: int = 15,
+    min_wall_thickness_px: int = 1,
 ) -> np.ndarray:
-    """Dark grey pixels in blobs at least ``min_wall_extent_px`` long, plus dark or
-    coloured pixels inside a binary closing (``bridge_px`` square) of those. Bool [H, W]."""
+    """Dark grey pixels in strokes at least ``min_wall_thickness_px`` thick (1: any)
+    and in blobs at least ``min_wall_extent_px`` long, plus dark or coloured pixels
+    inside a binary closing (``bridge_px`` square) of those. Bool [H, W]."""
     c = rgb.astype(np.int32)
     hi, lo = c.max(axis=-1), c.min(axis=-1)
     dark = (hi < dark_threshold) & (hi - lo < max_chroma)
+    if min_wall_thickness_px > 1:  # door frames, door arcs, hatching: thin strokes are not walls
+        dark = ndimage.binary_opening(dark, structure=disk(min_wall_thickness_px))
     labels, _ = ndimage.label(dark, structure=np.ones((3, 3), bool))
     keep = np.zeros(labels.max() + 1, bool)
     for i, sl in enumerate(ndimage.find_objects(labels)):
@@ -171,15 +229,53 @@ def resample(walls: np.ndarray, px_per_cell: float, min_wall_pixels: int = 3) ->
     return counts >= min_wall_pixels
 
 
+def clear_rects(mask: np.ndarray, rects_px) -> np.ndarray:
+    """``mask`` with pixel rectangles ``[x0, y0, x1, y1]`` (inclusive) set to False:
+    doorways given as data are never wall."""
+    out = mask.copy()
+    for x0, y0, x1, y1 in rects_px:
+        xa, xb = sorted((int(round(x0)), int(round(x1))))
+        ya, yb = sorted((int(round(y0)), int(round(y1))))
+        out[max(ya, 0) : max(yb + 1, 0), max(xa, 0) : max(xb + 1, 0)] = False
+    return out
+
+
+def enclosed(free: np.ndarray) -> np.ndarray:
+    """Free cells not connected to the map border (``grid`` components). Bool [h, w]."""
+    lab = grid.components_host(free)
+    border = np.unique(np.concatenate([lab[0], lab[-1], lab[:, 0], lab[:, -1]]))
+    return free & ~np.isin(lab, border[border >= 0])
+
+
 def home_region(free: np.ndarray) -> np.ndarray:
     """Free cells of the home: outside (connected to the border) removed, then the
     largest remaining component kept (``grid`` components). Bool [h, w]."""
-    lab = grid.components_host(free)
-    border = np.unique(np.concatenate([lab[0], lab[-1], lab[:, 0], lab[:, -1]]))
-    inside = free & ~np.isin(lab, border[border >= 0])
+    inside = enclosed(free)
     if not inside.any():
         raise InputError("the plan has no enclosed free space (are the outer walls closed?)")
     return grid.largest_component(inside)
+
+
+def sealed_rooms(
+    inside: np.ndarray, home: np.ndarray, resolution: float, min_room_m2: float, sensor_cells: dict[str, tuple]
+) -> tuple[tuple[SealedRoom, ...], np.ndarray]:
+    """The enclosed regions other than the home of at least ``min_room_m2``, and their
+    cells; ``sensor_cells``: sensor id -> (row, col) of its position."""
+    rest = inside & ~home
+    lab = grid.components_host(rest)
+    rooms, mask = [], np.zeros_like(rest)
+    for k in range(int(lab.max()) + 1 if rest.any() else 0):
+        region = lab == k
+        n = int(region.sum())
+        if n == 0 or n * resolution**2 < min_room_m2:
+            continue
+        rr, cc = np.nonzero(region)
+        held = tuple(sid for sid, (r, c) in sensor_cells.items() if region[r, c])
+        rooms.append(
+            SealedRoom(n, n * resolution**2, (int(rr.min()), int(rr.max())), (int(cc.min()), int(cc.max())), held)
+        )
+        mask |= region
+    return tuple(rooms), mask
 
 
 def nearest_free(free: np.ndarray, points_cells: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -209,15 +305,29 @@ def convert_plan(
     min_wall_pixels: int = 3,
     bridge_px: int = 15,
     extra_walls_px=(),
+    min_wall_thickness_px: int = 1,
+    doorways_px=(),
+    min_room_m2: float = 1.0,
 ) -> Conversion:
     """Convert one plan (module doc); returns the environment and a report."""
-    if not (metres_per_pixel > 0 and resolution > 0):
+    if not (math.isfinite(metres_per_pixel) and math.isfinite(resolution) and metres_per_pixel > 0 and resolution > 0):
         raise InputError(f"scale must be > 0 (metres_per_pixel={metres_per_pixel}, resolution={resolution})")
     sensors = read_sensor_table(sensors_px_csv, class_map_csv)
     rgb = read_image(image_path)
-    walls = draw_segments(wall_mask(rgb, dark_threshold, max_chroma, min_wall_extent_px, bridge_px), extra_walls_px)
     px = resolution / metres_per_pixel
-    free = home_region(~resample(walls, px, min_wall_pixels))
+    cells = (int(math.ceil(rgb.shape[0] / px)), int(math.ceil(rgb.shape[1] / px)))
+    if max(cells) > MAX_SIDE:
+        raise InputError(
+            f"at {metres_per_pixel:g} m per pixel and {resolution:g} m per cell the grid would be "
+            f"{cells[0]} x {cells[1]} cells; at most {MAX_SIDE} a side are supported",
+            file=str(image_path),
+        )
+    walls = wall_mask(rgb, dark_threshold, max_chroma, min_wall_extent_px, bridge_px, min_wall_thickness_px)
+    walls = clear_rects(draw_segments(walls, extra_walls_px), doorways_px)
+    inside = enclosed(~resample(walls, px, min_wall_pixels))
+    if not inside.any():
+        raise InputError("the plan has no enclosed free space (are the outer walls closed?)", file=str(image_path))
+    free = grid.largest_component(inside)
     kept = [s for s in sensors if s.cls]
     dropped = tuple(s for s in sensors if not s.cls)
     for s in kept:
@@ -235,6 +345,8 @@ def convert_plan(
         name=name,
         obj_name=tuple(f"{s.object} {s.sensor_id} ({s.room})" for s in kept),
     )
+    at = {s.sensor_id: (min(int(s.y / px), free.shape[0] - 1), min(int(s.x / px), free.shape[1] - 1)) for s in kept}
+    sealed, sealed_mask = sealed_rooms(inside, free, float(resolution), min_room_m2, at)
     return Conversion(
         env=env,
         sensor_ids=tuple(s.sensor_id for s in kept),
@@ -243,6 +355,8 @@ def convert_plan(
         wall_px=walls,
         px_per_cell=px,
         sensors=tuple(kept),
+        sealed=sealed,
+        sealed_mask=sealed_mask,
     )
 
 
@@ -254,14 +368,19 @@ def convert(image_path, sensors_px_csv, class_map_csv, scale: float, resolution:
 
 __all__ = [
     "Conversion",
+    "SealedRoom",
     "Sensor",
+    "clear_rects",
     "convert",
     "convert_plan",
+    "disk",
     "draw_segments",
+    "enclosed",
     "home_region",
     "nearest_free",
     "read_image",
     "read_sensor_table",
     "resample",
+    "sealed_rooms",
     "wall_mask",
 ]

@@ -1,0 +1,208 @@
+"""Outputs never clobber or mix, inputs are read only from where they should be.
+
+* ``jaxplace evaluate`` killed (``SIGKILL``, through the test-only hook of
+  ``formats.files``) at each point of committing its output folder leaves the old set
+  or the new set under ``--out``, never a mix; the next write into that folder leaves
+  no temporary behind. One kill runs the whole command (simulation included) in a
+  subprocess; the other points replace the simulation by a stub in the subprocess, so
+  that they cost a second each, and run the command's own commit.
+* ``--out`` that is a symlink, a device, a FIFO, a folder (for a file) or empty is
+  refused before any work, leaving the target as it was.
+* ``map_file`` outside the scenario's folder is refused unless
+  ``--allow-outside-maps``; no error message shows a file's contents.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from test_sim import WAYPOINTS, corridor_env  # noqa: I001  (tests/ is on sys.path)
+
+from jaxplace.cli import main
+from jaxplace.evaluation.report import OUTPUT_FILES
+from jaxplace.formats.files import KILL_AT_ENV, NO_EXCHANGE_ENV, write_folder
+
+ROOT = Path(__file__).resolve().parent.parent
+OLD = {name: f"old {name}\n" for name in OUTPUT_FILES}
+
+SCENARIO = {
+    "resolution": 0.25,
+    "map": ["#########", "#.......#", "#.##.##.#", "#.......#", "#########"],
+    "objects": [{"class": "bed", "cell": [1, 1]}, {"class": "cup", "cell": [3, 7]}],
+    "human": {"cell": [3, 4], "theta": 0.0, "speed": 0.5},
+}
+
+
+def _env(**extra) -> dict:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
+    env.setdefault("JAX_PLATFORMS", "cpu")
+    env.update(extra)
+    return env
+
+
+def _envs_dir(tmp_path: Path) -> Path:
+    d = tmp_path / "envs"
+    d.mkdir()
+    obj = corridor_env().to_json() | {"waypoints": WAYPOINTS[0].tolist()}
+    (d / "corridor.json").write_text(json.dumps(obj))
+    return d
+
+
+def _snapshot(out: Path) -> dict[str, str]:
+    return {p.name: p.read_text() for p in sorted(out.iterdir())}
+
+
+def _temporaries(out: Path) -> list[str]:
+    return sorted(p.name for p in out.parent.iterdir() if p.name.startswith(f".{out.name}."))
+
+
+def assert_old_or_new(out: Path) -> str:
+    """The folder holds exactly the old set or exactly a new (complete) set."""
+    files = _snapshot(out)
+    assert sorted(files) == sorted(OUTPUT_FILES), files.keys()
+    if files == OLD:
+        return "old"
+    assert not any(text.startswith("old ") for text in files.values()), "a mix of old and new files"
+    record = json.loads(files["table1.json"])
+    assert record["command"] == "jaxplace evaluate"
+    return "new"
+
+
+# a subprocess running ``jaxplace evaluate`` with the simulation and the tables stubbed
+STUBBED = """
+import sys
+from jaxplace.evaluation import cli, pipeline, report
+report.output_files = lambda ev: {n: ('{"command": "jaxplace evaluate"}' if n == "table1.json" else "new " + n)
+                                  for n in report.OUTPUT_FILES}
+pipeline.evaluate = lambda *a, **k: None
+sys.exit(cli.main(sys.argv[1:]))
+"""
+
+
+def _run_stubbed(envs: Path, out: Path, **env) -> subprocess.CompletedProcess:
+    args = ["--envs", str(envs), "--trajectories", "2", "--quiet", "--out", str(out)]
+    return subprocess.run(
+        [sys.executable, "-c", STUBBED, *args], capture_output=True, text=True, env=_env(**env), timeout=120
+    )
+
+
+def test_evaluate_killed_while_committing_leaves_old_or_new(tmp_path):
+    """The whole command, killed right after the new set replaced the old one."""
+    envs, out = _envs_dir(tmp_path), tmp_path / "results"
+    write_folder(out, OLD)
+    fast = ["--trajectories", "2", "--approaches", "static", "--set", "max_time=20", "--chunk", "2", "--quiet"]
+    proc = subprocess.run(
+        [sys.executable, "-m", "jaxplace.cli", "evaluate", "--envs", str(envs), "--out", str(out), *fast],
+        capture_output=True,
+        text=True,
+        env=_env(**{KILL_AT_ENV: "committed"}),
+        timeout=300,
+    )
+    assert proc.returncode == -9, proc.stderr  # killed by the hook
+    assert assert_old_or_new(out) == "new"
+    assert _temporaries(out)  # the old set, not yet deleted when the process died
+    write_folder(out, OLD)  # the next run into the folder
+    assert _snapshot(out) == OLD and _temporaries(out) == []
+
+
+@pytest.mark.parametrize(
+    "point, exchange, expect",
+    [("written", True, "old"), ("committed", True, "new"), ("aside", False, "old"), ("committed", False, "new")],
+)
+def test_every_kill_point_leaves_old_or_new(tmp_path, point, exchange, expect):
+    envs, out = _envs_dir(tmp_path), tmp_path / "results"
+    write_folder(out, OLD)
+    env = {KILL_AT_ENV: point} | ({} if exchange else {NO_EXCHANGE_ENV: "1"})
+    proc = _run_stubbed(envs, out, **env)
+    assert proc.returncode == -9, proc.stderr
+    if point == "aside":  # the fallback's one gap: the old set waits beside the target
+        assert not out.exists() and any(".old." in n for n in _temporaries(out))
+        proc = _run_stubbed(envs, out, **{NO_EXCHANGE_ENV: "1", KILL_AT_ENV: "written"})
+        assert proc.returncode == -9  # the next run first puts the old set back
+    assert assert_old_or_new(out) == expect
+    proc = _run_stubbed(envs, out)  # a later run finishes and cleans up
+    assert proc.returncode == 0, proc.stderr
+    assert assert_old_or_new(out) == "new" and _temporaries(out) == []
+
+
+# --------------------------------------------------------------------------- --out
+
+
+def _targets(tmp_path: Path) -> dict[str, Path]:
+    real = tmp_path / "real.json"
+    real.write_text("keep")
+    link = tmp_path / "link.json"
+    link.symlink_to(real)
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    folder = tmp_path / "folder"
+    folder.mkdir()
+    return {"symlink": link, "fifo": fifo, "device": Path(os.devnull), "empty": Path("")}
+
+
+@pytest.mark.parametrize("kind", ["symlink", "fifo", "device", "empty", "folder"])
+def test_plan_out_refused_before_any_work(kind, tmp_path, capsys):
+    targets = _targets(tmp_path) | {"folder": tmp_path / "folder"}
+    scen = tmp_path / "s.json"
+    scen.write_text(json.dumps(SCENARIO))
+    out = "" if kind == "empty" else str(targets[kind])
+    assert main(["plan", str(scen), "--out", out]) == 2
+    err = capsys.readouterr().err
+    assert len(err.splitlines()) == 1 and "'--out'" in err and "Traceback" not in err
+    assert (tmp_path / "real.json").read_text() == "keep" and (tmp_path / "link.json").is_symlink()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fifo", "folder", "link.json", "real.json", "s.json"]
+
+
+@pytest.mark.parametrize("kind", ["symlink", "fifo", "device", "empty"])
+def test_evaluate_out_refused_before_any_work(kind, tmp_path, capsys, monkeypatch):
+    from jaxplace.evaluation import pipeline
+
+    def no_work(*a, **k):
+        raise AssertionError("evaluate started although --out is unusable")
+
+    monkeypatch.setattr(pipeline, "evaluate", no_work)
+    target = _targets(tmp_path)[kind]
+    if kind == "symlink":
+        (tmp_path / "dir").mkdir()
+        target = tmp_path / "dirlink"
+        target.symlink_to(tmp_path / "dir")
+    out = "" if kind == "empty" else str(target)
+    assert main(["evaluate", "--trajectories", "2", "--quiet", "--out", out]) == 2
+    err = capsys.readouterr().err
+    assert len(err.splitlines()) == 1 and "'--out'" in err
+
+
+# --------------------------------------------------------------------------- inputs
+
+
+def test_map_file_stays_in_the_input_folder(tmp_path, capsys):
+    secret = tmp_path / "secret.map"
+    secret.write_text("#x#\n#.#\n")  # 'x' must never appear in a message
+    inner = tmp_path / "inner"
+    inner.mkdir()
+    (inner / "link.map").symlink_to(secret)
+    for ref in (str(secret), "../secret.map", "link.map"):
+        scen = {k: v for k, v in SCENARIO.items() if k != "map"} | {"map_file": ref}
+        (inner / "s.json").write_text(json.dumps(scen))
+        assert main(["plan", str(inner / "s.json")]) == 2
+        err = capsys.readouterr().err
+        assert "outside the folder" in err and "field 'map_file'" in err and len(err.splitlines()) == 1
+        # allowed explicitly, the map is read, and its bad character is not quoted
+        assert main(["plan", str(inner / "s.json"), "--allow-outside-maps"]) == 2
+        err = capsys.readouterr().err
+        assert "'#' (blocked) or '.' (free)" in err and "x" not in err.split("map_file", 1)[1], err
+
+
+def test_inputs_are_regular_files_only(tmp_path, capsys):
+    fifo = tmp_path / "in.json"
+    os.mkfifo(fifo)
+    for path in (fifo, Path("/dev/zero"), tmp_path):
+        assert main(["plan", str(path)]) == 2  # returns at once: nothing is opened for reading
+        err = capsys.readouterr().err
+        assert len(err.splitlines()) == 1 and ("not a regular file" in err or "folder" in err)
