@@ -5,7 +5,8 @@
   or the new set under ``--out``, never a mix; the next write into that folder leaves
   no temporary behind. One kill runs the whole command (simulation included) in a
   subprocess; the other points replace the simulation by a stub in the subprocess, so
-  that they cost a second each, and run the command's own commit.
+  that they cost a second each, and run the command's own commit. The later run is
+  ``write_folder`` itself, in-process (what every command's commit calls).
 * ``--out`` that is a symlink, a device, a FIFO, a folder (for a file) or empty is
   refused before any work, leaving the target as it was.
 * ``map_file`` outside the scenario's folder is refused unless
@@ -25,7 +26,7 @@ from test_sim import WAYPOINTS, corridor_env  # noqa: I001  (tests/ is on sys.pa
 
 from jaxplace.cli import main
 from jaxplace.evaluation.report import OUTPUT_FILES
-from jaxplace.formats.files import KILL_AT_ENV, NO_EXCHANGE_ENV, write_folder
+from jaxplace.formats.files import KILL_AT_ENV, NO_EXCHANGE_ENV, recover_folder, write_folder
 
 ROOT = Path(__file__).resolve().parent.parent
 OLD = {name: f"old {name}\n" for name in OUTPUT_FILES}
@@ -123,12 +124,11 @@ def test_every_kill_point_leaves_old_or_new(tmp_path, point, exchange, expect):
     assert proc.returncode == -9, proc.stderr
     if point == "aside":  # the fallback's one gap: the old set waits beside the target
         assert not out.exists() and any(".old." in n for n in _temporaries(out))
-        proc = _run_stubbed(envs, out, **{NO_EXCHANGE_ENV: "1", KILL_AT_ENV: "written"})
-        assert proc.returncode == -9  # the next run first puts the old set back
+        recover_folder(out)  # what the next run into the folder does first
     assert assert_old_or_new(out) == expect
-    proc = _run_stubbed(envs, out)  # a later run finishes and cleans up
-    assert proc.returncode == 0, proc.stderr
-    assert assert_old_or_new(out) == "new" and _temporaries(out) == []
+    new = {name: f"newer {name}\n" for name in OUTPUT_FILES}
+    write_folder(out, new)  # a later run finishes and cleans up
+    assert _snapshot(out) == new and _temporaries(out) == []
 
 
 # --------------------------------------------------------------------------- --out

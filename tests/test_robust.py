@@ -1,0 +1,273 @@
+"""Regression tests: every input that once ended in a traceback, a hang, a memory
+blow-up or a misleading result (the examples of the "works anywhere" issue) now ends
+with exit status 2 and one line naming the file and the field, quickly.
+
+Inputs that used to hang run in one subprocess with a timeout, so a regression fails
+the test instead of stalling the suite. ``plan`` is also checked to compute fields once
+per distinct map and to plan in memory-bounded chunks with the same results.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from jaxplace.cli import main
+from jaxplace.errors import InputError
+from jaxplace.evaluation import cli as evaluate_cli
+from jaxplace.formats import scenario as scenario_mod
+
+ROOT = Path(__file__).resolve().parent.parent
+
+GOOD = {
+    "resolution": 0.25,
+    "map": ["#########", "#.......#", "#.##.##.#", "#.......#", "#########"],
+    "objects": [{"class": "bed", "cell": [1, 1]}, {"class": "cup", "cell": [3, 7]}, {"class": "table", "cell": [1, 7]}],
+    "human": {"cell": [3, 4], "theta": 0.3, "speed": 0.5, "last_object": 1},
+    "robot": {"cell": [1, 4]},
+    "params": {"eps_a": 0.1, "alpha_t": 1.0, "eps_d": 0.25, "away_angle": 1.5, "n_max": 3},
+}
+ENV = {k: GOOD[k] for k in ("resolution", "map", "objects")}
+
+
+def with_raw(doc: dict, path: list, raw: str) -> str:
+    """``doc`` as JSON text with the value at ``path`` written as the raw text ``raw``."""
+    doc = copy.deepcopy(doc)
+    x = doc
+    for p in path[:-1]:
+        x = x[p]
+    x[path[-1]] = "@@RAW@@"
+    return json.dumps(doc).replace('"@@RAW@@"', raw)
+
+
+def one_line_error(capsys, *words):
+    err = capsys.readouterr().err
+    lines = err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("jaxplace: error: ") and "Traceback" not in err, err
+    for w in words:
+        assert w in lines[0], (w, lines[0])
+    return lines[0]
+
+
+# --------------------------------------------------------------------------- jaxplace plan
+
+PLAN_CASES = {
+    # name: (path of the value, raw JSON text, field the message names)
+    "10**400 resolution": (["resolution"], "1" + "0" * 400, "resolution"),
+    "10**400 in a cell": (["human", "cell", 0], "1" + "0" * 400, "human.cell"),
+    "5000-digit theta": (["human", "theta"], "9" * 5000, "human.theta"),
+    "10**400 n_max": (["params", "n_max"], "1" + "0" * 400, "params.n_max"),
+    "resolution 1e-320": (["resolution"], "1e-320", "resolution"),
+    "resolution 3.5e38": (["resolution"], "3.5e38", "resolution"),
+    "n_max 1e39": (["params", "n_max"], "1e39", "params.n_max"),
+    "n_max 65": (["params", "n_max"], "65", "params.n_max"),
+    "alpha_a 1e39": (["params", "alpha_a"], "1e39", "params.alpha_a"),
+    "alpha_t 1e300": (["params", "alpha_t"], "1e300", "params.alpha_t"),
+    "eps_a 1e300": (["params", "eps_a"], "1e300", "params.eps_a"),
+    "eps_a subnormal": (["params", "eps_a"], "1e-45", "params.eps_a"),
+    "eps_d subnormal": (["params", "eps_d"], "1e-45", "params.eps_d"),
+    "theta 1e300": (["human", "theta"], "1e300", "human.theta"),
+    "speed 1e30": (["human", "speed"], "1e30", "human.speed"),
+    "snap_radius 1e6": (["params", "snap_radius"], "1e6", "params.snap_radius"),
+}
+
+
+@pytest.mark.parametrize("case", list(PLAN_CASES))
+def test_plan_examples_exit_2_naming_the_field(case, tmp_path, capsys):
+    path, raw, field = PLAN_CASES[case]
+    p = tmp_path / "s.json"
+    p.write_text(with_raw(GOOD, path, raw))
+    out = tmp_path / "out.json"
+    assert main(["plan", str(p), "--out", str(out)]) == 2
+    one_line_error(capsys, f"{p}: scenario 0: field '{field}'")
+    assert not out.exists()
+
+
+def test_plan_empty_out_and_endless_inputs(tmp_path, capsys):
+    p = tmp_path / "s.json"
+    p.write_text(json.dumps(GOOD))
+    assert main(["plan", str(p), "--out", ""]) == 2
+    one_line_error(capsys, "field '--out': empty path")
+    assert main(["plan", "/dev/zero"]) == 2  # an endless device file: refused before reading
+    one_line_error(capsys, "not a regular file")
+
+
+# These used to hang (minutes: an unrolled loop per lookahead step or snap offset) or
+# to block forever (a FIFO). One subprocess runs them all, each through ``main``.
+HANG_SCRIPT = """
+import json, sys, time
+from jaxplace.cli import main
+out = []
+for argv in json.loads(sys.argv[1]):
+    t = time.perf_counter()
+    rc = main(argv)
+    out.append([rc, time.perf_counter() - t])
+print(json.dumps(out))
+"""
+
+
+def test_inputs_that_used_to_hang(tmp_path):
+    cases = {
+        "lookahead 20": (["params", "lookahead"], "20"),
+        "lookahead 100": (["params", "lookahead"], "100"),
+        "snap_radius 20": (["params", "snap_radius"], "20"),
+        "resolution 1e-45": (["resolution"], "1e-45"),
+    }
+    argvs = []
+    for name, (path, raw) in cases.items():
+        p = tmp_path / f"{name.replace(' ', '_')}.json"
+        p.write_text(with_raw(GOOD, path, raw))
+        argvs.append(["plan", str(p)])
+    os.mkfifo(tmp_path / "fifo.json")
+    argvs.append(["plan", str(tmp_path / "fifo.json")])
+    # the largest lookahead and snap radius accepted (the map's diagonal) plan in bounded time
+    diag = 0.25 * float(np.hypot(5, 9))
+    big = tmp_path / "diagonal.json"
+    big.write_text(json.dumps(GOOD | {"params": GOOD["params"] | {"lookahead": diag, "snap_radius": diag}}))
+    argvs.append(["plan", str(big), "--out", str(tmp_path / "diagonal_out.json")])
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    env.setdefault("JAX_PLATFORMS", "cpu")
+    proc = subprocess.run(
+        [sys.executable, "-c", HANG_SCRIPT, json.dumps(argvs)],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=240,
+    )
+    assert proc.returncode == 0, proc.stderr
+    results = json.loads(proc.stdout.splitlines()[-1])
+    errors = proc.stderr.splitlines()
+    assert [rc for rc, _ in results] == [2, 2, 2, 2, 2, 0], proc.stderr
+    assert len(errors) == 5 and all(e.startswith("jaxplace: error: ") for e in errors), proc.stderr
+    assert "lookahead" in errors[0] and "diagonal" in errors[0] and "snap_radius" in errors[2]
+    assert "resolution" in errors[3] and "not a regular file" in errors[4]
+    assert all(seconds < 5 for _, seconds in results[:5]), results  # refused before any work
+    assert json.loads((tmp_path / "diagonal_out.json").read_text())["results"][0]["valid"] is True
+
+
+# --------------------------------------------------------------------------- jaxplace evaluate
+
+
+def _env_file(tmp_path: Path, text: str | bytes, name: str = "env.json") -> Path:
+    p = tmp_path / name
+    p.write_bytes(text if isinstance(text, bytes) else text.encode())
+    return p
+
+
+@pytest.fixture
+def no_simulation(monkeypatch):
+    from jaxplace.evaluation import pipeline
+
+    def fail(*a, **k):
+        raise AssertionError("the evaluation started although its input is bad")
+
+    monkeypatch.setattr(pipeline, "evaluate", fail)
+
+
+EVALUATE_CASES = {
+    "non-UTF-8 byte": (json.dumps(ENV).replace('"bed"', '"b\\u00e9d"').encode().replace(b"\\u00e9", b"\xff"), "UTF-8"),
+    "nested 100000 deep": ("[" * 100000 + "]" * 100000, "nested more than 64 deep"),
+    "NUL in map_file": (json.dumps({k: v for k, v in ENV.items() if k != "map"} | {"map_file": "a\u0000b"}), "NUL"),
+    "resolution 1e300": (json.dumps(ENV | {"resolution": 1e300}), "field 'resolution'"),
+    "10**400 in an object cell": (with_raw(ENV, ["objects", 0, "cell", 1], "1" + "0" * 400), "objects[0].cell"),
+}
+
+
+@pytest.mark.parametrize("case", list(EVALUATE_CASES))
+def test_evaluate_bad_environment_files(case, tmp_path, capsys, no_simulation):
+    text, words = EVALUATE_CASES[case]
+    p = _env_file(tmp_path, text)
+    out = tmp_path / "out"
+    assert main(["evaluate", "--envs", str(p), "--trajectories", "2", "--quiet", "--out", str(out)]) == 2
+    line = one_line_error(capsys, str(p), words)
+    assert "cannot be reached" not in line
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    "flags, words",
+    [
+        (["--trajectories", "1000000000"], "at most 10,000,000"),
+        (["--trajectories", "9" * 5000], "--trajectories"),
+        (["--set", "dt=1e-320"], "--set dt"),
+        (["--set", "f_update=1e8"], "--set f_update"),
+        (["--set", "max_time=1e300"], "--set max_time"),
+        (["--set", "eps_a=1e-45"], "--set eps_a"),
+        (["--set", "lookahead=50"], "diagonal of the smallest map"),
+        (["--chunk", "1000000000"], "--chunk"),
+    ],
+)
+def test_evaluate_bad_flags(flags, words, tmp_path, capsys, no_simulation):
+    p = _env_file(tmp_path, json.dumps(ENV))
+    out = tmp_path / "out"
+    assert main(["evaluate", "--envs", str(p), "--quiet", "--out", str(out), *flags]) == 2
+    line = one_line_error(capsys, words)
+    assert len(line) < 300  # no 300-digit number in the message
+    assert not out.exists()
+
+
+def test_trajectories_sized_against_memory(monkeypatch):
+    from jaxplace.evaluation import inputs
+
+    monkeypatch.setattr("jaxplace.formats.memory.available_bytes", lambda: 8 * 1024**3)
+    inputs.check_work(100_000, ("jaxplace", "static"))
+    with pytest.raises(InputError, match="need about .* of memory") as e:
+        inputs.check_work(5_000_000, ("jaxplace", "static", "oracle"))
+    assert e.value.field == "--trajectories"
+    assert evaluate_cli.MAX_TRAJECTORIES == 10_000_000
+
+
+def test_environment_name_is_never_a_path():
+    from jaxplace.datasets import mitlab
+    from jaxplace.errors import Where
+    from jaxplace.formats.environment import parse_environment
+
+    env = parse_environment(ENV | {"name": "../../../etc/passwd"}, Where(file="e.json"))
+    with pytest.raises(InputError, match="sensor_ids"):
+        mitlab.recorded_trajectories(env)
+
+
+# --------------------------------------------------------------------------- plan: fields per map, chunks
+
+
+def test_plan_computes_fields_once_per_map_and_chunks(monkeypatch):
+    scenarios = []
+    rng = np.random.default_rng(5)
+    free_cells = [(r, c) for r, row in enumerate(GOOD["map"]) for c, ch in enumerate(row) if ch == "."]
+    for i in range(20):
+        s = copy.deepcopy(GOOD)
+        s["human"] = {"cell": list(free_cells[rng.integers(len(free_cells))]), "theta": float(i) / 3, "speed": 0.4}
+        s["objects"][i % 3]["class"] = ["sofa", "cup", "toilet"][i % 3]  # classes differ, cells do not
+        scenarios.append(s)
+    parsed = scenario_mod.parse_scenarios({"scenarios": scenarios}, file="many.json")
+    calls = []
+    real = scenario_mod.prepare_batch
+
+    def counting(scene, config, **kw):
+        calls.append(scene.free.shape[0])
+        return real(scene, config, **kw)
+
+    monkeypatch.setattr(scenario_mod, "prepare_batch", counting)
+    per = scenario_mod.field_bytes(8, 16, 4)
+    chunked = scenario_mod.plan_scenarios(parsed, chunk_bytes=8 * scenario_mod.PLAN_FACTOR * per)  # chunks of 8
+    assert calls == [1]  # one distinct map, object cells and field settings: one scene prepared
+    alone = [scenario_mod.plan_scenarios([s])[0] for s in parsed[:5]]
+    for a, b in zip(chunked, alone):
+        assert a["target"] == b["target"] and a["valid"] == b["valid"]
+        np.testing.assert_allclose(a["belief"], b["belief"], rtol=1e-5, atol=1e-7)
+    assert len({json.dumps(r["belief"]) for r in chunked}) > 5  # the scenarios differ
+
+
+def test_plan_refuses_a_map_too_large_for_memory(monkeypatch):
+    monkeypatch.setattr(scenario_mod, "available_bytes", lambda: 10_000)
+    parsed = scenario_mod.parse_scenarios(GOOD, file="s.json")
+    with pytest.raises(InputError, match="needs about .* of memory") as e:
+        scenario_mod.plan_scenarios(parsed)
+    assert e.value.file == "s.json" and e.value.scenario == 0 and e.value.field == "map"
