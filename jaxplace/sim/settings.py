@@ -63,6 +63,8 @@ from jaxplace.params import MAX_N_MAX, N_MAX, RANGES, FieldConfig, Params
 
 #: Largest number of simulation steps of one trajectory.
 MAX_STEPS = 10**6
+#: Largest magnitude a float32 holds (every dynamic setting becomes a float32).
+FLOAT32_MAX = 3.4028234663852886e38
 
 
 class SimParams(NamedTuple):
@@ -170,27 +172,27 @@ SETTINGS: dict[str, Setting] = {
     "eps_d": _p("fields", "eps_d", "m, utility regulariser (default: one cell)"),
     # sim (dynamic)
     "robot_speed": _s("sim", float, 0.0, True, 100.0, "m/s, robot top speed"),
-    "assist_radius": _s("sim", float, 0.0, False, None, "m, distance at which the robot counts as there"),
+    "assist_radius": _s("sim", float, 0.0, False, 100.0, "m, distance at which the robot counts as there"),
     "follow_distance": _s("sim", float, 0.0, False, 100.0, "m, Follower's distance behind the person"),
-    "heading_noise": _s("sim", float, 0.0, False, None, "rad, std of the observed heading's noise"),
-    "q_beta": _s("sim", float, 0.0, False, None, "1/m, rationality of the Q-learning baseline"),
+    "heading_noise": _s("sim", float, 0.0, False, 10.0, "rad, std of the observed heading's noise"),
+    "q_beta": _s("sim", float, 0.0, False, 1e3, "1/m, rationality of the Q-learning baseline"),
     # static
     "dt": _s("static", float, 1e-3, False, 10.0, "s, simulation step"),
     "max_time": _s("static", float, 0.0, True, None, "s, horizon of one trajectory"),
     "n_max": _s("static", int, 1, False, MAX_N_MAX, "planner horizon"),
     # sampling (host)
     "speed_mean": _s("sampling", float, 0.0, True, 100.0, "m/s, mean walking speed"),
-    "speed_std": _s("sampling", float, 0.0, False, None, "m/s, std of the walking speed"),
+    "speed_std": _s("sampling", float, 0.0, False, 100.0, "m/s, std of the walking speed"),
     "speed_min": _s("sampling", float, 0.0, True, 100.0, "m/s, slowest walking speed"),
     "speed_max": _s("sampling", float, 0.0, True, 100.0, "m/s, fastest walking speed"),
-    "dwell_mean": _s("sampling", float, 0.0, True, None, "s, mean dwell at an object"),
-    "dwell_std": _s("sampling", float, 0.0, False, None, "s, std of the dwell"),
-    "dwell_min": _s("sampling", float, 0.0, True, None, "s, shortest dwell"),
-    "dwell_max": _s("sampling", float, 0.0, True, None, "s, longest dwell"),
+    "dwell_mean": _s("sampling", float, 0.0, True, 1e5, "s, mean dwell at an object"),
+    "dwell_std": _s("sampling", float, 0.0, False, 1e5, "s, std of the dwell"),
+    "dwell_min": _s("sampling", float, 0.0, True, 1e5, "s, shortest dwell"),
+    "dwell_max": _s("sampling", float, 0.0, True, 1e5, "s, longest dwell"),
     "detour_prob": _s("sampling", float, 0.0, False, 1.0, "chance a leg goes through a waypoint"),
     "min_objects": _s("sampling", int, 2, False, 1000, "fewest objects of a sampled trajectory"),
     "max_objects": _s("sampling", int, 2, False, 1000, "most objects of a trajectory"),
-    "time_margin": _s("sampling", float, 0.0, False, None, "s, slack below the horizon"),
+    "time_margin": _s("sampling", float, 0.0, False, 1e5, "s, slack below the horizon"),
 }
 
 
@@ -280,6 +282,8 @@ def check_value(key: str, value) -> None:
     v = float(value)
     if not math.isfinite(v):
         raise ValueError(f"{key}: must be finite, got {value!r}")
+    if abs(v) > FLOAT32_MAX:
+        raise ValueError(f"{key}: must be within float32's range (|x| <= {FLOAT32_MAX:.3g}), got {v:g}")
     if s.kind is int and v != math.floor(v):
         raise ValueError(f"{key}: must be a whole number, got {value!r}")
     if s.low is not None and (v < s.low or (s.low_open and v == s.low)):
