@@ -11,10 +11,14 @@ empty class drops the sensor). Every object is placed on the nearest free cell o
 home; how far it moved is written per object as ``snapped_m``, and the conversion is
 refused (exit 2, naming the object and the distance) when one would move farther than
 ``--max-snap`` (default 0.5 m): a sensor in a room the converter sealed, or a wall
-read where there is none. Door frames and door arcs are thin strokes, not walls
-(``--min-wall-thickness``, default 3 px); doorways the image does not show can be
-given as data (``--doorways``: ``x0,y0,x1,y1`` pixel rectangles that are never wall),
-and gaps in outer walls closed (``--extra-walls``: ``x0,y0,x1,y1`` segments). Enclosed
+read where there is none. Door frames and door-swing arcs drawn across doorways
+would seal the rooms: ``--min-wall-thickness PX`` makes dark strokes thinner than PX
+pixels not walls (frames and arcs are lines, walls are thick; the default, 1, keeps
+every stroke, since some plans draw their walls as 1-2 px lines: the MIT PlaceLab
+plan does), ``--dark-threshold`` keeps grey lighter than a level out of the walls,
+and doorways can be given as data (``--doorways``: ``x0,y0,x1,y1`` pixel rectangles
+that are never wall); gaps in outer walls are closed with ``--extra-walls``
+(``x0,y0,x1,y1`` segments). Enclosed
 rooms that no doorway joins to the home are reported on stderr and in the file
 (``sealed_rooms``), never dropped without a word. ``--overlay`` writes the figure to
 check the conversion by eye.
@@ -80,9 +84,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument(
         "--min-wall-thickness",
         type=_number(1, 64, integer=True),
-        default=3,
+        default=1,
         metavar="PX",
-        help="dark strokes thinner than this are not walls: door frames, door arcs (default 3; 1 keeps every stroke)",
+        help="dark strokes thinner than this are not walls, e.g. 3 for door frames and arcs (default 1: every stroke)",
     )
     p.add_argument(
         "--dark-threshold",
@@ -139,9 +143,14 @@ def too_far(conv, max_snap: float) -> str | None:
     room = next((r for r in conv.sealed if s.sensor_id in r.sensors), None)
     why = f"; its sensor lies in a {room.describe()}" if room else ""
     more = f"; {len(far) - 1} more object(s) move farther than that" if len(far) > 1 else ""
+    hint = (
+        " (a doorway drawn closed by a door frame or arc? see --min-wall-thickness, --dark-threshold, --doorways)"
+        if room
+        else ""
+    )
     return (
         f"object {i} ({s.object}, sensor {s.sensor_id}, {s.room or 'no room'}) would move {conv.shift_m[i]:.2f} m "
-        f"from its sensor to the nearest free cell of the home, more than --max-snap {max_snap:g} m{why}{more}"
+        f"from its sensor to the nearest free cell of the home, more than --max-snap {max_snap:g} m{why}{more}{hint}"
     )
 
 

@@ -128,6 +128,7 @@ def _house(tmp_path):
 def _convert(tmp_path, capsys, *extra, classes="classes.csv"):
     from jaxplace.cli import main
 
+    extra = ("--min-wall-thickness", "3", *extra)  # door frames and arcs are 1-2 px lines, walls 5 px
     argv = ["convert-plan", str(tmp_path / "house.png"), "--sensors", str(tmp_path / "px.csv")]
     argv += ["--classes", str(tmp_path / classes), "--scale", "0.025", "--out", str(tmp_path / "env.json"), *extra]
     rc = main(argv)
@@ -188,6 +189,7 @@ def test_strokes_as_walls_seal_the_doorway_unless_given_as_data(tmp_path, capsys
     assert any("2" in r.sensors for r in conv.sealed)
     rc, err = _convert(tmp_path, capsys, "--min-wall-thickness", "1", classes="no_closet.csv")
     assert rc == 2 and "object 1 (Cup, sensor 2, Right)" in err and "sealed room" in err
+    assert "see --min-wall-thickness, --dark-threshold, --doorways" in err
     # the doorway and the door's swing given as data: open again
     (tmp_path / "doors.csv").write_text("x0,y0,x1,y1\n118,58,156,92\n")
     rc, err = _convert(
@@ -261,3 +263,29 @@ def test_convert_plan_reads_only_regular_image_files(tmp_path, capsys):
         )
         err = capsys.readouterr().err
         assert rc == 2 and len(err.splitlines()) == 1 and "Traceback" not in err, err
+
+
+def test_convert_plan_reproduces_mitlab1(tmp_path, capsys):
+    """The command with its defaults and the plan's own data (``scale.json``) gives the
+    shipped ``mitlab1`` map and object cells, and records how far each object moved."""
+    from jaxplace.cli import main
+    from jaxplace.datasets.mitlab import DATA_DIR
+    from jaxplace.envs import load_builtin
+
+    scale = json.loads((DATA_DIR / "scale.json").read_text())
+    (tmp_path / "walls.csv").write_text(
+        "x0,y0,x1,y1\n" + "".join(f"{a},{b},{c},{d}\n" for a, b, c, d in scale["extra_walls_px"])
+    )
+    argv = [
+        "convert-plan",
+        str(DATA_DIR / "subject1" / "floorplan.png"),
+        "--sensors",
+        str(DATA_DIR / "subject1_sensors_px.csv"),
+    ]
+    argv += ["--classes", str(DATA_DIR / "class_map.csv"), "--scale", str(scale["metres_per_pixel"])]
+    argv += ["--extra-walls", str(tmp_path / "walls.csv"), "--out", str(tmp_path / "mit.json"), "--quiet"]
+    assert main(argv) == 0, capsys.readouterr().err
+    got, ref = json.loads((tmp_path / "mit.json").read_text()), load_builtin("mitlab1")
+    assert got["map"] == ref.to_json()["map"] and got["sensor_ids"] == ref.metadata["sensor_ids"]
+    assert [o["cell"] for o in got["objects"]] == ref.obj_cell.tolist()
+    assert 0 < max(o["snapped_m"] for o in got["objects"]) <= 0.5 and got["sealed_rooms"] == []
