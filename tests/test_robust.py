@@ -271,3 +271,22 @@ def test_plan_refuses_a_map_too_large_for_memory(monkeypatch):
     with pytest.raises(InputError, match="needs about .* of memory") as e:
         scenario_mod.plan_scenarios(parsed)
     assert e.value.file == "s.json" and e.value.scenario == 0 and e.value.field == "map"
+
+
+def test_a_result_that_is_not_finite_is_an_error_not_a_traceback():
+    """Were a result ever to hold inf or NaN (inputs are bounded so that none does), it
+    is refused before anything is written, naming the scenario."""
+    from jaxplace.planner import Plan
+
+    s = scenario_mod.parse_scenarios(GOOD, file="s.json")[0]
+    bad = Plan(
+        valid=np.array([True]),
+        belief=np.array([[[np.inf, 0.0, 0.0]] * 3]),
+        w=np.ones((1, 3)),
+        target=np.array([[1, 1]]),
+        utility_max=np.array([1.0]),
+        status=np.array([0]),
+    )
+    with pytest.raises(InputError, match="not finite") as e:
+        scenario_mod._result(s, bad, 0)
+    assert e.value.file == "s.json" and e.value.scenario == 0
