@@ -5,7 +5,7 @@ modules import each other through any chain, and no module takes a private name
 
 Layers, bottom up (README, "Architecture"):
 
-0. ``errors``, ``grid``, ``padding``, ``devices``: what everything else stands on;
+0. ``errors``, ``grid``, ``padding``, ``devices``, ``entry``: what everything else stands on;
 1. the planner core: ``geodesic``, ``raster``, ``interaction``, ``params``, ``belief``,
    ``utility``, ``candidates``, ``planner``;
 2. formats and data: ``formats.*``, ``envs.*``, ``datasets.*``;
@@ -28,6 +28,7 @@ LAYERS = {
     "grid": 0,
     "padding": 0,
     "devices": 0,
+    "entry": 0,
     "geodesic": 1,
     "raster": 1,
     "interaction": 1,
@@ -42,6 +43,7 @@ LAYERS = {
     "sim": 3,
     "evaluation": 4,
     "cli": 5,
+    "convert_plan": 5,
     "demo": 5,
     "plots": 5,
 }

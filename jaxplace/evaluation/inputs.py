@@ -24,6 +24,7 @@ evaluates (``evaluate``, tuning) resolves its data through it:
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import NamedTuple
@@ -77,6 +78,16 @@ def protocol(
 ) -> Protocol:
     """A checked ``settings.Protocol`` (``InputError`` naming the ``--set`` key)."""
     r = min((e.resolution for e in envs), default=0.25) if envs else 0.25
+    for key in ("lookahead", "snap_radius"):
+        if envs and (values or {}).get(key) is not None:
+            e = min(envs, key=lambda e: e.resolution * math.hypot(*e.shape))
+            diagonal = e.resolution * math.hypot(*e.shape)
+            if values[key] > diagonal:
+                raise InputError(
+                    f"must be at most the diagonal of the smallest map ({e.name!r}: {diagonal:.6g} m), "
+                    f"got {values[key]:g}",
+                    field=f"--set {key}",
+                )
     try:
         return settings_mod.protocol(values, resolution=r, base=base)
     except ValueError as e:
@@ -212,9 +223,12 @@ class Data(NamedTuple):
 
 def _path(spec, flag: str, what: str) -> Path:
     p = Path(spec)
-    if not p.is_file():
-        reason = "it is a folder" if p.is_dir() else "no such file"
-        raise InputError(f"{what}: {reason}", file=str(spec), field=flag)
+    try:
+        is_file, is_dir = p.is_file(), p.is_dir()
+    except (OSError, ValueError) as e:  # a name too long, a NUL byte
+        raise InputError(f"{what}: {getattr(e, 'strerror', None) or e}", file=str(spec)[:80], field=flag) from None
+    if not is_file:
+        raise InputError(f"{what}: {'it is a folder' if is_dir else 'no such file'}", file=str(spec)[:80], field=flag)
     return p
 
 
@@ -355,15 +369,38 @@ def data(
     return Data(trajs, training(train, envs, seed), given)
 
 
+#: Host memory an evaluation keeps per trajectory and approach (metrics, the CSV row),
+#: and per trajectory (its padded arrays, sampling), in bytes: a generous estimate.
+BYTES_PER_RESULT, BYTES_PER_TRAJECTORY = 1024, 1024
+
+
+def check_work(trajectories, approaches_: tuple[str, ...]) -> None:
+    """Refuse (``InputError`` naming ``--trajectories``) a number of trajectories whose
+    results would not fit the machine's memory, before anything is allocated."""
+    from jaxplace.formats.memory import available_bytes, gib
+
+    if not isinstance(trajectories, int):
+        return
+    need = trajectories * (BYTES_PER_TRAJECTORY + BYTES_PER_RESULT * len(approaches_))
+    free = available_bytes()
+    if free is not None and need > free // 2:
+        raise InputError(
+            f"{trajectories:,} trajectories x {len(approaches_)} approaches need about {gib(need)} of memory, "
+            f"more than half of the {gib(free)} available; give fewer",
+            field="--trajectories",
+        )
+
+
 __all__ = [
-    "INTERACTIONS",
     "Data",
+    "INTERACTIONS",
     "Interaction",
     "Recordings",
     "Training",
     "approaches",
     "check_env",
     "check_recorded",
+    "check_work",
     "data",
     "environments",
     "interaction_file",
