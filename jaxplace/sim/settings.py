@@ -5,11 +5,13 @@
 * *dynamic*: an array leaf of a pytree passed as an ordinary argument, so it can be
   vmapped over (a sweep) and differentiated (tuning): every physical or model
   quantity. ``SimParams`` (robot speed, assist radius, follow distance, heading
-  noise, the Q-learning baseline's rationality) and the planner's ``Params``;
+  noise, the Q-learning baseline's rationality, the simulated base's limits, mass,
+  actuators and controller gains) and the planner's ``Params``;
 * *static*: a hashable field passed as a static argument, because it sets a shape
   or a loop bound of the compiled program: ``SimStatic`` (time step, steps per
   planner update, updates per trajectory, the planner's horizon, the motion loops'
-  bounds). Changing one compiles a new program;
+  bounds, the simulated base's physics steps per ``dt``). Changing one compiles a
+  new program;
 * *host*: a setting of the numpy code that samples trajectories before anything is
   compiled: ``Sampling`` (walking speeds, dwell times, detours, trajectory lengths).
 
@@ -50,6 +52,21 @@ Defaults and why (fixed before any result was looked at):
   wide margin (2 x 60 s dwell plus one leg).
 - ``time_margin = 5 s``: slack for time discretisation (at most one ``dt`` per leg
   and per dwell).
+- The mobile base of the ``mjx`` dynamics backend (``base_*``; the kinematic backend
+  ignores them): a small indoor base of ``base_mass = 30 kg`` (Pepper weighs 28 kg)
+  and ``base_inertia = 1 kg m^2`` (a 0.25 m disc of that mass), accelerating at up to
+  ``base_accel = 1 m/s^2`` (indoor bases are limited to 0.5-1.5 m/s^2 near people)
+  and turning at up to ``base_yaw_rate = 2 rad/s`` and ``base_yaw_accel = 4 rad/s^2``;
+  velocity actuators with a 50 ms time constant (``base_kv = 600 N s/m`` for 30 kg,
+  ``base_kv_yaw = 20 N m s`` for 1 kg m^2) and force limits well above what these
+  accelerations need (``base_force = 200 N``, ``base_torque = 20 N m``), so that the
+  acceleration limits and not the motors bind; light rolling resistance
+  (``base_damping = 5 N s/m``, ``base_damping_yaw = 0.5 N m s``); the tracked point
+  1.2 cells ahead on the path (``base_lookahead = 1.2``: a chord of that length
+  around a corner or the end of a wall stays out of the blocked cell there, see
+  ``sim.tracking``); ``base_heading_gain = 4 /s``;
+  holonomic (``base_diff_drive = 0``). ``base_substeps = 4``: MuJoCo steps of 25 ms
+  per ``dt``, well inside the 50 ms actuator time constant.
 """
 
 from __future__ import annotations
@@ -73,6 +90,22 @@ class SimParams(NamedTuple):
     follow_distance: float = 1.0  # m, Follower
     heading_noise: float = 0.2  # rad, std of torso-heading noise while walking
     q_beta: float = 2.0  # 1/m, rationality of the Q-learning goal posterior
+    # --- the simulated mobile base of the ``mjx`` dynamics backend (``sim.mjx_dynamics``,
+    # model ``sim.base_model``); the kinematic backend ignores them. Speed limit: robot_speed.
+    base_accel: float = 1.0  # m/s^2, linear acceleration limit (the controller's velocity ramp)
+    base_yaw_rate: float = 2.0  # rad/s, yaw-rate limit
+    base_yaw_accel: float = 4.0  # rad/s^2, yaw acceleration limit
+    base_mass: float = 30.0  # kg
+    base_inertia: float = 1.0  # kg m^2, about the yaw axis
+    base_force: float = 200.0  # N, force limit of the x and y velocity actuators
+    base_torque: float = 20.0  # N m, torque limit of the yaw velocity actuator
+    base_kv: float = 600.0  # N s/m, gain of the x and y velocity actuators
+    base_kv_yaw: float = 20.0  # N m s, gain of the yaw velocity actuator
+    base_damping: float = 5.0  # N s/m, damping of the x and y joints
+    base_damping_yaw: float = 0.5  # N m s, damping of the yaw joint
+    base_lookahead: float = 1.2  # cells, how far ahead on the path the tracked point runs
+    base_heading_gain: float = 4.0  # 1/s, yaw-rate command per rad of heading error
+    base_diff_drive: int = 0  # 0: holonomic base; 1: differential drive (unicycle commands)
 
     def as_arrays(self) -> SimParams:
         return SimParams(*(jnp.asarray(x, jnp.float32) for x in self))
@@ -88,6 +121,9 @@ class SimStatic(NamedTuple):
     person_moves: int = 4  # iterations of motion.advance per person event (see _loop_bounds)
     robot_moves: int = 4  # iterations of motion.advance per robot step
     follow_steps: int = 6  # iterations of the Follower's walk back along the path
+    # --- the ``mjx`` dynamics backend (``sim.mjx_dynamics``); the kinematic backend ignores it
+    base_substeps: int = 4  # MuJoCo steps per dt (timestep dt / base_substeps)
+    base_brake_steps: int = 8  # grid steps of straight path past the tracked point it may brake into
 
     @property
     def num_steps(self) -> int:
@@ -170,6 +206,25 @@ SETTINGS: dict[str, Setting] = {
     "follow_distance": _s("sim", float, 0.0, False, 100.0, "m, Follower's distance behind the person"),
     "heading_noise": _s("sim", float, 0.0, False, None, "rad, std of the observed heading's noise"),
     "q_beta": _s("sim", float, 0.0, False, None, "1/m, rationality of the Q-learning baseline"),
+    # --- the mobile base of the mjx dynamics backend (SimParams.base_*, SimStatic.base_substeps)
+    "base_accel": _s("sim", float, 0.0, True, None, "m/s^2, linear acceleration limit of the mjx base"),
+    "base_yaw_rate": _s("sim", float, 0.0, True, None, "rad/s, yaw-rate limit of the mjx base"),
+    "base_yaw_accel": _s("sim", float, 0.0, True, None, "rad/s^2, yaw acceleration limit of the mjx base"),
+    "base_mass": _s("sim", float, 0.0, True, None, "kg, mass of the mjx base"),
+    "base_inertia": _s("sim", float, 0.0, True, None, "kg m^2, yaw inertia of the mjx base"),
+    "base_force": _s("sim", float, 0.0, True, None, "N, force limit of the mjx base's x/y actuators"),
+    "base_torque": _s("sim", float, 0.0, True, None, "N m, torque limit of the mjx base's yaw actuator"),
+    "base_kv": _s("sim", float, 0.0, True, None, "N s/m, gain of the mjx base's x/y velocity actuators"),
+    "base_kv_yaw": _s("sim", float, 0.0, True, None, "N m s, gain of the mjx base's yaw velocity actuator"),
+    "base_damping": _s("sim", float, 0.0, False, None, "N s/m, damping of the mjx base's x/y joints"),
+    "base_damping_yaw": _s("sim", float, 0.0, False, None, "N m s, damping of the mjx base's yaw joint"),
+    "base_lookahead": _s("sim", float, 0.0, True, 4.0, "cells, lead of the point the mjx base tracks on its path"),
+    "base_heading_gain": _s("sim", float, 0.0, True, None, "1/s, yaw-rate command per rad of heading error"),
+    "base_diff_drive": _s("sim", int, 0, False, 1, "mjx base type: 0 holonomic, 1 differential drive"),
+    "base_substeps": _s("static", int, 1, False, 100, "MuJoCo steps per dt of the mjx base"),
+    "base_brake_steps": _s(
+        "static", int, 0, False, 1000, "grid steps of straight path past its tracked point the mjx base may brake into"
+    ),
     # static
     "dt": _s("static", float, 1e-3, False, 10.0, "s, simulation step"),
     "max_time": _s("static", float, 0.0, True, None, "s, horizon of one trajectory"),
@@ -260,7 +315,15 @@ def protocol(values: dict | None = None, *, resolution: float = 0.25, base: Prot
     sim = group(SimParams, "sim")
     sampling = group(Sampling, "sampling")
     bounds = loop_bounds(flat["dt"], sampling.speed_max, sim.robot_speed, sim.follow_distance, resolution)
-    static = SimStatic(float(flat["dt"]), spu, n_up, int(flat["n_max"]), **bounds)
+    static = SimStatic(
+        float(flat["dt"]),
+        spu,
+        n_up,
+        int(flat["n_max"]),
+        **bounds,
+        base_substeps=int(flat["base_substeps"]),
+        base_brake_steps=int(flat["base_brake_steps"]),
+    )
     return Protocol(planner, fields, sim, static, sampling)
 
 
