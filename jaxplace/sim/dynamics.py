@@ -16,12 +16,21 @@ simulator as a static argument):
 settings there) and ``static`` the ``settings.SimStatic`` (loop bounds).
 
 ``KINEMATIC`` (the default) moves along the SPEC 2 shortest grid path at exactly
-``speed`` (``motion.advance``): it stops and turns instantly.
+``speed`` (``motion.advance``): it stops and turns instantly. ``mjx``
+(``sim.mjx_dynamics``) is a simulated mobile base stepped by MuJoCo MJX, with
+acceleration, speed and yaw-rate limits, tracking the same path.
+
+``BACKENDS`` maps names (``--dynamics``) to backends. It is lazy: an entry may be
+registered as a loader (``register(name, loader=...)``), called the first time the
+entry is looked up (``BACKENDS[name]``, ``lookup``), so that listing the names or
+importing jaxplace never imports what a backend needs (``mjx`` needs ``mujoco``).
+A loaded backend is kept, so every look-up returns the same (hashable) object and
+the simulator compiles once for it.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator, Mapping
 from typing import NamedTuple
 
 from jaxtyping import Array, Float, Int
@@ -40,6 +49,7 @@ class Dynamics(NamedTuple):
     odometer: Callable
     distance_to: Callable
     name: str = "dynamics"
+    settings: tuple[str, ...] = ()  # the ``settings.SETTINGS`` keys it reads (for records and sweeps)
 
 
 def kinematic_step(
@@ -58,9 +68,76 @@ KINEMATIC = Dynamics(
     odometer=lambda state: state.odometer,
     distance_to=motion.distance_to,
     name="kinematic",
+    settings=("robot_speed",),
 )
 
-#: Backends by name (``--dynamics``).
-BACKENDS: dict[str, Dynamics] = {"kinematic": KINEMATIC}
 
-__all__ = ["BACKENDS", "KINEMATIC", "Dynamics", "kinematic_step"]
+def load_mjx() -> Dynamics:
+    """The ``mjx`` backend (imports ``mujoco`` and ``mujoco.mjx``)."""
+    from jaxplace.sim import mjx_dynamics as m
+
+    m.compiled()  # build the MuJoCo model now, not while tracing
+    return Dynamics(
+        init=m.init,
+        step=m.step,
+        position=m.position,
+        cell=m.cell,
+        odometer=m.odometer,
+        distance_to=m.distance_to,
+        name="mjx",
+        settings=m.SETTINGS,
+    )
+
+
+class Registry(Mapping):
+    """Backends by name, each a ``Dynamics`` or a loader returning one (module doc)."""
+
+    def __init__(self, backends: dict[str, Dynamics], loaders: dict[str, Callable[[], Dynamics]]):
+        self._loaded = dict(backends)
+        self._loaders = dict(loaders)
+
+    def register(self, name: str, backend: Dynamics | None = None, *, loader: Callable[[], Dynamics] | None = None):
+        """Add a backend, or a loader that builds it on first look-up."""
+        if (backend is None) == (loader is None):
+            raise ValueError("register: give a backend or a loader")
+        self._loaded.pop(name, None)
+        self._loaders.pop(name, None)
+        if backend is not None:
+            self._loaded[name] = backend
+        else:
+            self._loaders[name] = loader
+
+    def __getitem__(self, name: str) -> Dynamics:
+        if name not in self._loaded:
+            if name not in self._loaders:
+                raise KeyError(name)
+            self._loaded[name] = self._loaders.pop(name)()
+        return self._loaded[name]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter([*self._loaded, *(k for k in self._loaders if k not in self._loaded)])
+
+    def __len__(self) -> int:
+        return len(set(self._loaded) | set(self._loaders))
+
+    def __contains__(self, name) -> bool:
+        return name in self._loaded or name in self._loaders
+
+
+#: Backends by name (``--dynamics``); ``mjx`` is loaded on first look-up.
+BACKENDS: Registry = Registry({"kinematic": KINEMATIC}, {"mjx": load_mjx})
+
+
+def lookup(name: str) -> Dynamics:
+    """The backend called ``name`` (``KeyError`` naming the known ones otherwise)."""
+    if name not in BACKENDS:
+        raise KeyError(f"unknown dynamics {name!r} (known: {', '.join(BACKENDS)})")
+    return BACKENDS[name]
+
+
+def register(name: str, backend: Dynamics | None = None, *, loader: Callable[[], Dynamics] | None = None) -> None:
+    """Add a backend to ``BACKENDS`` (or a loader that builds it when first asked for)."""
+    BACKENDS.register(name, backend, loader=loader)
+
+
+__all__ = ["BACKENDS", "KINEMATIC", "Dynamics", "Registry", "kinematic_step", "load_mjx", "lookup", "register"]
