@@ -4,7 +4,8 @@ Writes, into ``--out`` (default ``results/``), as one set (``formats.files.write
 
 * ``table1.md`` / ``table1.csv``: per approach mean and std of every metric, and a
   paired t-test (t, p) of jaxplace against each other approach per metric;
-* ``table1.json``: the same plus every setting and seed used;
+* ``table1.json``: the same plus every setting and seed used (and which robot
+  dynamics ran, ``--dynamics kinematic|mjx``, with its settings);
 * ``per_trajectory.csv``: one row per trajectory and approach with every metric, so
   anyone can redo the statistics.
 
@@ -93,6 +94,14 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
         help="change a setting (repeatable), e.g. --set robot_speed=0.8; the keys are those of "
         "jaxplace.sim.settings.SETTINGS (simulation, sampling and planner settings)",
     )
+    p.add_argument(
+        "--dynamics",
+        default="kinematic",
+        metavar="NAME",
+        help="robot motion: 'kinematic' (default: along the grid path at top speed, stops and turns instantly) or "
+        "'mjx' (a simulated mobile base stepped by MuJoCo MJX, with acceleration and yaw-rate limits; its settings "
+        "are the base_* keys of --set)",
+    )
     p.add_argument("--chunk", type=positive_int, default=128, help="trajectories per compiled batch (default 128)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
@@ -120,6 +129,7 @@ def run(args) -> int:
         check_output_dir(args.out, OUTPUT_FILES)
         envs, labels = inputs.environments(args.envs)
         protocol = inputs.protocol(values, envs)
+        dynamics = inputs.dynamics(args.dynamics)
         ev = evaluate(
             list(zip(envs, labels)),
             args.trajectories,
@@ -127,6 +137,7 @@ def run(args) -> int:
             approaches,
             protocol=protocol,
             training=args.interaction,
+            dynamics=dynamics,
             chunk=args.chunk,
             progress=not args.quiet,
         )

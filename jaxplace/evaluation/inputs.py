@@ -33,6 +33,20 @@ def approaches(text: str | None) -> tuple[str, ...]:
     return names
 
 
+def dynamics(name: str | None):
+    """``--dynamics NAME``: a robot dynamics backend of ``sim.dynamics.BACKENDS``
+    (default ``kinematic``), loaded (``mjx`` imports MuJoCo only here)."""
+    from jaxplace.sim.dynamics import BACKENDS
+
+    name = "kinematic" if name is None else name.strip()
+    if name not in BACKENDS:
+        raise InputError(f"unknown dynamics {name!r} (known: {', '.join(BACKENDS)})", field="--dynamics")
+    try:
+        return BACKENDS[name]
+    except ImportError as e:
+        raise InputError(f"the {name!r} dynamics cannot be loaded: {e}", field="--dynamics") from None
+
+
 def overrides(items: list[str]) -> dict:
     """``--set KEY=VALUE`` items as ``{key: value}``, each key a ``settings.SETTINGS``
     key and each value of its kind and range."""

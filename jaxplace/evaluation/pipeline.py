@@ -23,7 +23,7 @@ from jaxplace.errors import InputError
 from jaxplace.evaluation import inputs
 from jaxplace.evaluation.report import PAPER_TABLE1, summarise
 from jaxplace.sim.dynamics import KINEMATIC, Dynamics
-from jaxplace.sim.settings import Protocol
+from jaxplace.sim.settings import Protocol, setting_value
 
 DEFAULT_TRAJECTORIES = 540
 #: Named sources of training sequences (``--interaction``).
@@ -177,7 +177,9 @@ def evaluate(
     and the Q-learning baseline learn from, or a name of ``INTERACTIONS`` (default
     ``"mitlab1"`` for real trajectories, else ``"generated"``). ``interaction``: a
     17x17 ``I`` to use instead of learning it. ``protocol``: every setting (default
-    ``settings.protocol()``).
+    ``settings.protocol()``). ``dynamics``: how the robots move (a
+    ``sim.dynamics.BACKENDS`` entry; default the kinematic robot; the record names
+    it and its settings).
     """
     import jax
 
@@ -246,6 +248,7 @@ def evaluate(
         "approaches": list(approaches),
         "reference": reference,
         "dynamics": dynamics.name,
+        "dynamics_settings": {k: setting_value(protocol, k) for k in dynamics.settings},
         "settings": protocol.to_dict(),
         "settings_by_kind": {
             "dynamic": {**protocol.planner._asdict(), **protocol.sim._asdict()},
