@@ -22,8 +22,10 @@ Usage::
     python experiments/bench_mjx.py --batches 1024,8192,32768 --steps 1000 --c-steps 100 \\
         --trajectories 16384 --chunk 16384 --max-time 600 --out experiments/results/bench_mjx_h100.json   # GPU
 
-Medians of ``--repeat`` timed calls after a warm-up call. Prints Markdown tables;
-``--out`` writes JSON.
+Medians of ``--repeat`` timed calls after a warm-up call, the calls of the things
+compared interleaved round by round, and each ratio the median of the rounds'
+ratios (so that a shared machine's drifting load slows both sides alike; the load
+average is recorded). Prints Markdown tables; ``--out`` writes JSON.
 """
 
 from __future__ import annotations
@@ -39,15 +41,22 @@ import time
 import warnings
 
 
-def timed(fn, repeat: int) -> float:
-    """Median seconds of ``repeat`` calls of ``fn`` (after one warm-up call)."""
-    fn()
-    out = []
+def timed(fns, repeat: int, warm: bool = True) -> tuple[list[float], list[float]]:
+    """Median seconds of ``repeat`` calls of each of ``fns`` (after a warm-up call of
+    each), the calls interleaved round by round so that a machine whose load drifts
+    slows every one alike; and the median over rounds of each one's time over the
+    first one's (the ratio measured under the same load)."""
+    if warm:
+        for fn in fns:
+            fn()
+    times = [[] for _ in fns]
     for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        out.append(time.perf_counter() - t0)
-    return statistics.median(out)
+        for t, fn in zip(times, fns):
+            t0 = time.perf_counter()
+            fn()
+            t.append(time.perf_counter() - t0)
+    ratios = [statistics.median(a / b for a, b in zip(t, times[0])) for t in times]
+    return [statistics.median(t) for t in times], ratios
 
 
 def physics(batches, steps, c_steps, repeat, seed):
@@ -86,15 +95,21 @@ def physics(batches, steps, c_steps, repeat, seed):
     mujoco.mj_getState(m, d, state0, spec)
     with rollout.Rollout(nthread=threads) as pool:
         for b in batches:
-            ctrl = rng.uniform(-0.5, 0.5, (b, 3)).astype(np.float32)
+            # commands within the force limits (saturated, MJX and C MuJoCo differ: tests/test_mjx.py)
+            ctrl = rng.uniform(-0.3, 0.3, (b, 3)).astype(np.float32)
             zero = jnp.zeros((b, 3), jnp.float32)
             args = (zero, zero, jnp.asarray(ctrl))
-            t_mjx = timed(lambda args=args: jax.block_until_ready(mjx_run(*args, steps)), repeat)
             # C MuJoCo: the same states and commands, every core
             init = np.tile(state0, (b, 1))
             control = ctrl.astype(np.float64)[:, None, :]
             out = np.empty((b, c_steps, nstate))
-            t_c = timed(lambda: pool.rollout(m, datas, init, control, nstep=c_steps, state=out), repeat)
+            (t_mjx, t_c), (_, c_over_mjx) = timed(
+                [
+                    lambda args=args: jax.block_until_ready(mjx_run(*args, steps)),
+                    lambda: pool.rollout(m, datas, init, control, nstep=c_steps, state=out),
+                ],
+                repeat,
+            )
             q_mjx = np.asarray(mjx_run(*args, c_steps)[0])
             q_c = out[:, -1, 1:4]  # FULLPHYSICS state: time, qpos, qvel, ...
             mjx_rate = b * steps / t_mjx
@@ -109,7 +124,7 @@ def physics(batches, steps, c_steps, repeat, seed):
                     "c_threads": threads,
                     "c_seconds": round(t_c, 4),
                     "c_robot_steps_per_s": round(c_rate),
-                    "mjx_over_c": round(mjx_rate / c_rate, 3),
+                    "mjx_over_c": round(steps / c_steps * c_over_mjx, 3),  # per round, then the median
                     "max_abs_qpos_difference_after_c_steps": float(np.abs(q_c - q_mjx).max()),
                 }
             )
@@ -150,7 +165,7 @@ def backend(batches, steps, repeat, seed):
     for b in batches:
         starts = jnp.asarray(cells[rng.integers(len(cells), size=b)])
         targets = jnp.asarray(cells[rng.integers(len(cells), size=b)])
-        t = timed(lambda s=starts, g=targets: jax.block_until_ready(run(s, g)), repeat)
+        (t,), _ = timed([lambda s=starts, g=targets: jax.block_until_ready(run(s, g))], repeat)
         rows.append(
             {
                 "batch": b,
@@ -178,28 +193,27 @@ def closed_loop(trajectories, chunk, max_time, repeat, seed, substeps):
     for n in substeps:
         p = su.protocol._replace(static=su.protocol.static._replace(base_substeps=n))
         runs.append((f"mjx (base_substeps {n})", BACKENDS["mjx"], p))
-    rows = []
-    results = {}
+    fns, results, first = [], {}, []
     for name, dyn, p in runs:
 
         def fn(dyn=dyn, p=p):
             return simulate(p, su.world, su.trajectories, model=su.model, seed=seed, dynamics=dyn, chunk=chunk)
 
         t0 = time.perf_counter()
-        results[name] = fn()
-        first = time.perf_counter() - t0
-        t = timed(fn, repeat) if repeat else first
-        rows.append(
-            {
-                "dynamics": name,
-                "first_call_s": round(first, 2),
-                "seconds": round(t, 3),
-                "trajectory_steps_per_s": round(steps / t),
-            }
-        )
-    base = rows[0]["trajectory_steps_per_s"]
-    for r in rows:
-        r["slowdown_vs_kinematic"] = round(base / r["trajectory_steps_per_s"], 3)
+        results[name] = fn()  # compiles
+        first.append(time.perf_counter() - t0)
+        fns.append(fn)
+    times, ratios = timed(fns, repeat, warm=False)
+    rows = [
+        {
+            "dynamics": name,
+            "first_call_s": round(f, 2),
+            "seconds": round(t, 3),
+            "trajectory_steps_per_s": round(steps / t),
+            "slowdown_vs_kinematic": round(q, 3),
+        }
+        for (name, _, _), f, t, q in zip(runs, first, times, ratios)
+    ]
     for name, r in zip(results, rows):
         m = results[name].metrics
         with warnings.catch_warnings():  # an approach without calls: NaN
@@ -243,6 +257,7 @@ def main(argv=None) -> int:
         "jax": jax.__version__,
         "mujoco": mujoco.__version__,
         "args": vars(args),
+        "load_average_at_start": list(os.getloadavg()),
     }
     if "physics" not in skip:
         rec["physics"] = physics(batches, args.steps, args.c_steps, args.repeat, args.seed)
@@ -267,6 +282,7 @@ def main(argv=None) -> int:
         )
         for r in rows:
             print(f"| {r['dynamics']} | {r['trajectory_steps_per_s']:,} | {r['slowdown_vs_kinematic']:.2f}x |")
+    rec["load_average_at_end"] = list(os.getloadavg())
     if args.out:
         with open(args.out, "w") as f:
             json.dump(rec, f, indent=1)

@@ -29,6 +29,7 @@ vmap and grad over them work without recompiling. Importing this module imports
 
 from __future__ import annotations
 
+import jax.numpy as jnp
 import mujoco
 
 from jaxplace.sim.settings import SimParams
@@ -80,8 +81,7 @@ def base_spec(
     body.ipos = [0.0, 0.0, 0.0]  # centre of mass on the yaw axis
     body.iquat = [1.0, 0.0, 0.0, 0.0]
     body.mass = float(mass)
-    # the horizontal axes never move: a solid cylinder's, raised to satisfy A + B >= C
-    side = max(float(mass) * (3.0 * radius**2 + height**2) / 12.0, 0.5 * float(inertia))
+    side = float(horizontal_inertia(float(mass), float(inertia), radius, height))
     body.inertia = [side, side, float(inertia)]
     body.add_joint(name="x", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[1.0, 0.0, 0.0], damping=float(damping))
     body.add_joint(name="y", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0.0, 1.0, 0.0], damping=float(damping))
@@ -120,6 +120,13 @@ def base_spec(
     return spec
 
 
+def horizontal_inertia(mass, inertia, radius: float = RADIUS, height: float = HEIGHT):
+    """Inertia (kg m^2) about the horizontal axes, which never move: a solid
+    cylinder's, raised to half the yaw inertia (MuJoCo wants ``A + B >= C``). Floats
+    or JAX arrays."""
+    return jnp.maximum(mass * ((3.0 * radius**2 + height**2) / 12.0), 0.5 * inertia)
+
+
 def base_model(sim: SimParams = SimParams(), timestep: float = 0.025) -> mujoco.MjModel:
     """The compiled base with ``sim``'s values (floats, not arrays)."""
     return base_spec(**spec_arguments(sim), timestep=timestep).compile()
@@ -146,4 +153,4 @@ def base_xml(sim: SimParams = SimParams(), timestep: float = 0.025) -> str:
     return base_spec(**spec_arguments(sim), timestep=timestep).to_xml()
 
 
-__all__ = ["HEIGHT", "JOINTS", "RADIUS", "base_model", "base_spec", "base_xml", "spec_arguments"]
+__all__ = ["HEIGHT", "JOINTS", "RADIUS", "base_model", "base_spec", "base_xml", "horizontal_inertia", "spec_arguments"]

@@ -97,7 +97,7 @@ def mjx_model(sim: SimParams, timestep: float) -> mjx.Model:
     force = jnp.stack([f32(sim.base_force), f32(sim.base_force), f32(sim.base_torque)])
     vmax = jnp.stack([f32(sim.robot_speed), f32(sim.robot_speed), f32(sim.base_yaw_rate)]) * (1.0 + damping / kv)
     mass = f32(sim.base_mass)
-    side = jnp.maximum(mass * ((3.0 * base_model.RADIUS**2 + base_model.HEIGHT**2) / 12.0), 0.5 * f32(sim.base_inertia))
+    side = base_model.horizontal_inertia(mass, f32(sim.base_inertia))
     return mx.tree_replace(
         {
             "body_mass": mx.body_mass.at[1].set(mass),
