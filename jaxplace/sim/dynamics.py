@@ -13,7 +13,9 @@ simulator as a static argument):
 * ``distance_to(state, cell, world) -> []``: geodesic metres to a cell.
 
 ``sim`` is the ``settings.SimParams`` pytree (dynamic: a backend reads its own
-settings there) and ``static`` the ``settings.SimStatic`` (loop bounds).
+settings there) and ``static`` the ``settings.SimStatic`` (loop bounds). A backend's
+``settings`` names the ``settings.SETTINGS`` keys it reads (recorded with every
+evaluation; a sweep can tell which keys matter to it).
 
 ``KINEMATIC`` (the default) moves along the SPEC 2 shortest grid path at exactly
 ``speed`` (``motion.advance``): it stops and turns instantly. ``mjx``

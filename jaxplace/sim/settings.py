@@ -66,7 +66,9 @@ Defaults and why (fixed before any result was looked at):
   around a corner or the end of a wall stays out of the blocked cell there, see
   ``sim.tracking``); ``base_heading_gain = 4 /s``;
   holonomic (``base_diff_drive = 0``). ``base_substeps = 4``: MuJoCo steps of 25 ms
-  per ``dt``, well inside the 50 ms actuator time constant.
+  per ``dt``, well inside the 50 ms actuator time constant. ``base_brake_steps = 8``:
+  the base may brake into up to 8 grid steps (2 m on 0.25 m cells) of straight path
+  past the point it tracks, enough to stop from 1.5 m/s at 0.6 m/s^2.
 """
 
 from __future__ import annotations
