@@ -4,7 +4,8 @@ Writes, into ``--out`` (default ``results/``), as one set (``formats.files.write
 
 * ``table1.md`` / ``table1.csv``: per approach mean and std of every metric, and a
   paired t-test (t, p) of jaxplace against each other approach per metric;
-* ``table1.json``: the same plus every setting and seed used;
+* ``table1.json``: the same plus every setting and seed used (and which robot
+  dynamics ran, ``--dynamics kinematic|mjx``, with its settings);
 * ``per_trajectory.csv``: one row per trajectory and approach with every metric (and
   the ``start`` of a recorded trajectory), so anyone can redo the statistics.
 
@@ -134,6 +135,14 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
         "jaxplace.sim.settings.SETTINGS (simulation, sampling and planner settings)",
     )
     p.add_argument(
+        "--dynamics",
+        default="kinematic",
+        metavar="NAME",
+        help="robot motion: 'kinematic' (default: along the grid path at top speed, stops and turns instantly) or "
+        "'mjx' (a simulated mobile base stepped by MuJoCo MJX, with acceleration and yaw-rate limits; its settings "
+        "are the base_* keys of --set)",
+    )
+    p.add_argument(
         "--chunk", type=chunk, default=128, help=f"trajectories per compiled batch (default 128, at most {MAX_CHUNK})"
     )
     p.add_argument(
@@ -173,7 +182,8 @@ def run(args) -> int:
         envs, labels = inputs.environments(args.envs)
         protocol = inputs.protocol(values, envs)
         data = inputs.data(args.trajectories, args.train, args.interaction, envs, protocol, args.seed)
-        kw = dict(protocol=protocol, training=data.training, interaction=data.interaction)
+        dynamics = inputs.dynamics(args.dynamics)
+        kw = dict(protocol=protocol, training=data.training, interaction=data.interaction, dynamics=dynamics)
         if procs.count > 1:
             ev = _run_processes(args, procs, mesh, list(zip(envs, labels)), data.trajectories, approaches, kw)
             if ev is None:
@@ -217,11 +227,20 @@ def _run_processes(args, procs, mesh, envs, trajectories, approaches, kw):
     from jaxplace.formats.files import write_file
 
     t0 = time.perf_counter()
+    kw = dict(kw)
+    dynamics = kw.pop("dynamics")
     su = setup(envs, trajectories, args.seed, **kw)
     n = len(su.trajectories.env)
     part = devices.process_slice(n, procs)
     result = run_loop(
-        su, approaches, args.seed, chunk=args.chunk, progress=not args.quiet, devices=mesh.size, part=part
+        su,
+        approaches,
+        args.seed,
+        dynamics=dynamics,
+        chunk=args.chunk,
+        progress=not args.quiet,
+        devices=mesh.size,
+        part=part,
     )
     leaves, treedef = jax.tree_util.tree_flatten(result)
     shards = Path(f"{args.out}.shards")
@@ -252,7 +271,14 @@ def _run_processes(args, procs, mesh, envs, trajectories, approaches, kw):
     shutil.rmtree(shards, ignore_errors=True)
     timing = {"simulation_and_merge": round(time.perf_counter() - t0, 3)}
     return evaluation(
-        su, merged, approaches, args.seed, devices=devices.describe(mesh), processes=procs.count, timing_s=timing
+        su,
+        merged,
+        approaches,
+        args.seed,
+        dynamics=dynamics,
+        devices=devices.describe(mesh),
+        processes=procs.count,
+        timing_s=timing,
     )
 
 

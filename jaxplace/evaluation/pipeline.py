@@ -23,7 +23,7 @@ from jaxplace.errors import InputError
 from jaxplace.evaluation import inputs
 from jaxplace.evaluation.report import PAPER_TABLE1, summarise
 from jaxplace.sim.dynamics import KINEMATIC, Dynamics
-from jaxplace.sim.settings import Protocol
+from jaxplace.sim.settings import Protocol, setting_value
 
 DEFAULT_TRAJECTORIES = 540
 #: Named sources of training sequences (``--train``, ``--interaction``).
@@ -245,6 +245,7 @@ def evaluation(
         "approaches": list(approaches),
         "reference": reference,
         "dynamics": dynamics.name,
+        "dynamics_settings": {k: setting_value(protocol, k) for k in dynamics.settings},
         "settings": protocol.to_dict(),
         "settings_by_kind": {
             "dynamic": {**protocol.planner._asdict(), **protocol.sim._asdict()},
