@@ -7,12 +7,33 @@ import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float, Int
 
 from jaxplace.interaction import NUM_CLASSES, TransitionOperator, apply_transition, class_counts
-from jaxplace.params import Params
+from jaxplace.params import Params, Temperatures
 
 
 def wrap_angle(x: Array) -> Array:
     """Angle wrapped to [-pi, pi)."""
     return (x + jnp.pi) % (2 * jnp.pi) - jnp.pi
+
+
+def speed_floor(
+    speed: Float[Array, "*B"], min_speed: Float[Array, ""], tau_v: Float[Array, ""] | None = None
+) -> Float[Array, "*B"]:
+    """``max(speed, min_speed)`` (SPEC 5); with a temperature ``tau_v`` (m/s) the smooth
+    ``min_speed + tau_v * softplus((speed - min_speed) / tau_v)``, which tends to the
+    floor as ``tau_v -> 0`` (at most ``tau_v * log 2`` above it)."""
+    if tau_v is None:
+        return jnp.maximum(speed, min_speed)
+    return min_speed + tau_v * jax.nn.softplus((speed - min_speed) / tau_v)
+
+
+def moving_away(
+    da: Float[Array, " K"], away_angle: Float[Array, ""], tau_away: Float[Array, ""] | None = None
+) -> Float[Array, " K"]:
+    """SPEC 6's moving-away indicator ``da > away_angle`` (as 0/1); with a temperature
+    ``tau_away`` (rad) the sigmoid ``sigmoid((da - away_angle) / tau_away)`` (SPEC 12)."""
+    if tau_away is None:
+        return (da > away_angle).astype(da.dtype)
+    return jax.nn.sigmoid((da - away_angle) / tau_away)
 
 
 def log_likelihood(
@@ -22,21 +43,24 @@ def log_likelihood(
     theta: Float[Array, ""],
     speed: Float[Array, ""],
     reach: Bool[Array, " K"],
+    temps: Temperatures | None = None,
 ) -> Float[Array, " K"]:
     """``log P(S | o_j)`` (Eqs. 8-9 as pinned by SPEC 6); ``-inf`` for unreachable
     objects. Working in logs keeps large exponents ``alpha_a``, ``alpha_t`` (as a
     gradient-based tuner may reach) from underflowing float32.
 
     ``dist``: geodesic distance (m) from the person to each object; ``theta_opt``:
-    path heading towards it (NaN where the person stands on it).
+    path heading towards it (NaN where the person stands on it). ``temps``: ``None``
+    for the exact model; ``Temperatures`` for SPEC 12's relaxed one (a sigmoid
+    moving-away switch, a smooth speed floor).
     """
     on_obj = dist <= 0
     da = jnp.abs(wrap_angle(theta - jnp.where(on_obj, theta, jnp.nan_to_num(theta_opt))))
     da = jnp.where(on_obj, 0.0, da)
-    v = jnp.maximum(speed, params.min_speed)
-    away = da > params.away_angle
+    v = speed_floor(speed, params.min_speed, None if temps is None else temps.tau_v)
+    away = moving_away(da, params.away_angle, None if temps is None else temps.tau_away)
     d_safe = jnp.where(reach, dist, 0.0)
-    dt = d_safe / v + jnp.where(away, 1.0 / params.f_update, 0.0)
+    dt = d_safe / v + away / params.f_update
     log_lik = -params.alpha_a * jnp.log(da + params.eps_a) - params.alpha_t * jnp.log(dt + params.eps_t)
     return jnp.where(reach, log_lik, -jnp.inf)
 
@@ -151,41 +175,64 @@ def significance_stats(
 SIGNIFICANCE_RTOL = 1e-5
 
 
-def significant(bel: Float[Array, "N K"], reach: Bool[Array, " K"]) -> Bool[Array, "N K"]:
+def significance_threshold(
+    bel: Float[Array, "N K"], reach: Bool[Array, " K"], sig_k: Float[Array, ""] | float = 1.0
+) -> Float[Array, " N"]:
+    """The threshold of SPEC 8's test for each ``bel^n``: ``mu_n + sig_k * sigma_n``
+    (SPEC: ``sig_k = 1``), raised by the relative tie margin ``SIGNIFICANCE_RTOL``."""
+    mu, sigma = significance_stats(bel, reach)
+    return (mu + sig_k * sigma) * (1.0 + SIGNIFICANCE_RTOL)
+
+
+def significant(
+    bel: Float[Array, "N K"], reach: Bool[Array, " K"], sig_k: Float[Array, ""] | float = 1.0
+) -> Bool[Array, "N K"]:
     """SPEC 8's significant objects of each ``bel^n``: ``bel^n_j > mu_n + sigma_n``
-    over the reachable objects; if none is, every reachable object counts.
+    over the reachable objects (``sig_k`` multiplies ``sigma_n``; 1 in SPEC 8); if
+    none is, every reachable object counts.
 
     Exact ties at the threshold are structural (with two reachable objects the larger
     belief *is* ``mu + sigma``; likewise any two-valued belief with equal counts), and
     float32 rounding would put them on either side. A relative margin
     (``SIGNIFICANCE_RTOL``) makes them not significant, as in exact arithmetic."""
-    mu, sigma = significance_stats(bel, reach)
-    sig = reach[None, :] & (bel > ((mu + sigma) * (1.0 + SIGNIFICANCE_RTOL))[:, None])
+    sig = reach[None, :] & (bel > significance_threshold(bel, reach, sig_k)[:, None])
     return jnp.where(sig.any(axis=-1, keepdims=True), sig, reach[None, :])
 
 
-def help_weights(bel: Float[Array, "N K"], reach: Bool[Array, " K"], obj_help: Bool[Array, " K"]) -> Float[Array, " N"]:
-    """``w(n)``: share of helpable objects among the significantly likely ones
-    (SPEC 8, ``significant``). 0 where no object is reachable."""
-    sig = significant(bel, reach)
-    n_sig = sig.sum(axis=-1)
-    n_help = (sig & obj_help[None, :]).sum(axis=-1)
-    ratio = n_help.astype(bel.dtype) / jnp.maximum(n_sig, 1).astype(bel.dtype)
-    return jnp.where(n_sig > 0, ratio, 0.0)
+def soft_significant(
+    bel: Float[Array, "N K"],
+    reach: Bool[Array, " K"],
+    tau_w: Float[Array, ""],
+    sig_k: Float[Array, ""] | float = 1.0,
+) -> Float[Array, "N K"]:
+    """Relaxed ``significant`` (SPEC 12): ``s_j = sigmoid((bel_j - threshold) / tau_w)``
+    over the reachable objects, with the same threshold and tie margin as the exact
+    test, plus ``prod_i (1 - s_i)`` on every reachable object: the soft "if none is
+    significant, every reachable object counts". As ``tau_w -> 0`` each ``s_j``
+    tends to the exact indicator (away from the threshold), so the product tends to
+    1 when none is significant and to 0 otherwise."""
+    r = reach.astype(bel.dtype)[None, :]
+    thr = significance_threshold(bel, reach, sig_k)
+    s = jax.nn.sigmoid((bel - thr[:, None]) / tau_w) * r
+    none = jnp.prod(1.0 - s, axis=-1, keepdims=True)
+    return s + none * r
 
 
-def soft_help_weights(
+def help_weights(
     bel: Float[Array, "N K"],
     reach: Bool[Array, " K"],
     obj_help: Bool[Array, " K"],
-    tau: Float[Array, ""],
-    floor: float = 1e-6,
+    sig_k: Float[Array, ""] | float = 1.0,
+    tau_w: Float[Array, ""] | None = None,
 ) -> Float[Array, " N"]:
-    """Relaxed ``w(n)`` (SPEC 12): significance ``sigmoid((bel - mu - sigma) / tau)``.
-    A small ``floor`` on every reachable object reproduces the "none significant"
-    rule as ``tau -> 0``."""
-    mu, sigma = significance_stats(bel, reach)
-    r = reach.astype(bel.dtype)[None, :]
-    s = jax.nn.sigmoid((bel - (mu + sigma)[:, None]) / tau) * r + floor * r
-    h = obj_help.astype(bel.dtype)[None, :]
-    return (s * h).sum(-1) / jnp.maximum(s.sum(-1), 1e-30)
+    """``w(n)``: share of helpable objects among the significantly likely ones
+    (SPEC 8, ``significant``). 0 where no object is reachable. ``tau_w``: ``None``
+    for the exact count, a temperature for the relaxed share of
+    ``soft_significant`` (SPEC 12)."""
+    if tau_w is None:
+        s = significant(bel, reach, sig_k).astype(bel.dtype)
+    else:
+        s = soft_significant(bel, reach, tau_w, sig_k)
+    n_sig = s.sum(axis=-1)
+    n_help = (s * obj_help.astype(bel.dtype)[None, :]).sum(axis=-1)
+    return jnp.where(n_sig > 0, n_help / jnp.where(n_sig > 0, n_sig, 1.0), 0.0)

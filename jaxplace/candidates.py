@@ -43,6 +43,7 @@ import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
 from jaxplace.interaction import NUM_CLASSES
+from jaxplace.utility import soft_argmax
 
 
 class Pruning(NamedTuple):
@@ -177,6 +178,18 @@ def prune(scene, fields, model, *, size: int | None = None, settings: Pruning = 
     return Candidates(jnp.asarray(padded), jnp.asarray(obj), jnp.asarray(inv_c.astype(np.float32)))
 
 
+def candidate_utility(a: Float[Array, " K"], cand: Candidates) -> Float[Array, " P"]:
+    """``U`` at each candidate cell (0 at padding)."""
+    a_h = jnp.where(cand.obj >= 0, a[jnp.maximum(cand.obj, 0)], 0.0)
+    return jnp.dot(a_h, cand.inv_dist, precision=jax.lax.Precision.HIGHEST)
+
+
+def in_component(cand: Candidates, label: Int[Array, "H W"], robot: Int[Array, "2"]) -> Bool[Array, " P"]:
+    """The candidates in the robot's connected component (False at padding)."""
+    flat_lab = label.reshape(-1)
+    return (cand.index >= 0) & (flat_lab[jnp.maximum(cand.index, 0)] == label[robot[0], robot[1]])
+
+
 def select_candidate(
     a: Float[Array, " K"],
     cand: Candidates,
@@ -186,10 +199,8 @@ def select_candidate(
     """``utility.select_target`` over the pruned candidates only (same tie rule:
     the candidates are in row-major order and ``argmax`` takes the first)."""
     h, w = label.shape
-    a_h = jnp.where(cand.obj >= 0, a[jnp.maximum(cand.obj, 0)], 0.0)
-    u = jnp.dot(a_h, cand.inv_dist, precision=jax.lax.Precision.HIGHEST)  # [P]
-    flat_lab = label.reshape(-1)
-    ok = (cand.index >= 0) & (flat_lab[jnp.maximum(cand.index, 0)] == label[robot[0], robot[1]])
+    u = candidate_utility(a, cand)  # [P]
+    ok = in_component(cand, label, robot)
     masked = jnp.where(ok, u, -jnp.inf)
     i = jnp.argmax(masked)
     umax = masked[i]
@@ -197,3 +208,21 @@ def select_candidate(
     best = jnp.stack([cell // w, cell % w]).astype(jnp.int32)
     go = umax > 0
     return jnp.where(go, best, robot), jnp.where(jnp.isfinite(umax), jnp.maximum(umax, 0.0), 0.0)
+
+
+def soft_select_candidate(
+    a: Float[Array, " K"],
+    cand: Candidates,
+    label: Int[Array, "H W"],
+    robot: Int[Array, "2"],
+    tau_u: Float[Array, ""],
+) -> tuple[Float[Array, " P"], Bool[Array, ""]]:
+    """Relaxed ``select_candidate`` (SPEC 12): the probability of each candidate being
+    the target (``utility.soft_argmax`` over the candidates in the robot's
+    component), and whether the robot goes at all (some ``U > 0``; else it stays,
+    as the exact rule). Tends to the one-hot of ``select_candidate``'s cell as
+    ``tau_u -> 0``."""
+    u = candidate_utility(a, cand)
+    ok = in_component(cand, label, robot)
+    p = soft_argmax(u, ok, tau_u)
+    return p, p.sum() > 0

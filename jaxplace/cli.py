@@ -1,9 +1,10 @@
 """The ``jaxplace`` command line.
 
-``jaxplace plan FILE [--out OUT]``: plan every scenario of a scenario file (see
-``jaxplace.scenario``) in one batched call; JSON ``{"results": [...]}`` to OUT or
-stdout. ``jaxplace demo [--out PNG]``: the built-in demo figure. ``jaxplace evaluate``:
-the closed-loop comparison of the paper's Table I (``jaxplace.evaluation``).
+``jaxplace plan FILE [--out OUT] [--params FILE]``: plan every scenario of a scenario
+file (see ``jaxplace.scenario``) in one batched call; JSON ``{"results": [...]}`` to
+OUT or stdout. ``jaxplace demo [--out PNG]``: the built-in demo figure. ``jaxplace
+evaluate``: the closed-loop comparison of the paper's Table I (``jaxplace.evaluation``).
+``jaxplace tune``: fit the planner's parameters by gradient (``evaluation.tune``).
 
 Bad input prints one line ``jaxplace: error: ...`` on stderr and exits with status
 2, without a traceback and without leaving an output file. The command prints
@@ -54,12 +55,27 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("plan", help="plan every scenario of a scenario file (JSON) in one batch")
     p.add_argument("file", metavar="FILE", help='scenario file: one scenario or {"scenarios": [...]}')
     p.add_argument("--out", metavar="OUT", help="write the results here instead of stdout")
+    p.add_argument(
+        "--params",
+        metavar="FILE",
+        help="planner parameters every scenario starts from (keys of a scenario's 'params', e.g. jaxplace "
+        "tune's params.json); a scenario's own 'params' win",
+    )
     d = sub.add_parser("demo", help="plan on the built-in apartment and write a figure like the paper's Fig. 3")
     d.add_argument("--out", metavar="PNG", help="where to write the figure")
     from jaxplace.evaluation.cli import add_parser as add_evaluate
+    from jaxplace.evaluation.tune_cli import add_parser as add_tune
 
     add_evaluate(sub)  # it sets its own ``func``
+    add_tune(sub, _loss_png)
     return parser
+
+
+def _loss_png(history, best_step) -> bytes:
+    """``jaxplace tune``'s loss.png (matplotlib is imported only here, when asked)."""
+    from jaxplace.plots.tuning import loss_png
+
+    return loss_png(history, best_step)
 
 
 def _quiet_jax() -> None:
@@ -99,12 +115,13 @@ def format_results(results: list[dict]) -> str:
 def cmd_plan(args) -> int:
     from jaxplace.errors import InputError
     from jaxplace.formats.files import check_output_file, write_file
-    from jaxplace.formats.scenario import load_scenarios, plan_scenarios
+    from jaxplace.formats.scenario import load_params_file, load_scenarios, plan_scenarios
 
     try:
         if args.out is not None:
             check_output_file(args.out)
-        results = plan_scenarios(load_scenarios(args.file))
+        params = None if args.params is None else load_params_file(args.params)
+        results = plan_scenarios(load_scenarios(args.file, params))
         text = format_results(results)
         if args.out is not None:
             write_file(args.out, text)

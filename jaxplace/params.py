@@ -1,10 +1,11 @@
 """Planner parameters (SPEC defaults).
 
-Two kinds, kept apart as in gymnax/jumanji:
+Kept apart as in gymnax/jumanji:
 
 * ``Params``: a pytree of float scalars read by the planner core (likelihood,
-  observation handling). Pass it as an argument: it can be vmapped over and
+  observation handling, the significance rule of ``w(n)``). Pass it as an argument: it can be vmapped over and
   differentiated (``jax.grad`` with respect to ``eps_a``, ``alpha_t``, ...).
+* ``Temperatures``: the relaxed planner's temperatures (SPEC 12; ``None`` = exact).
 * ``FieldConfig``: what shapes the cached per-map fields (heading lookahead, snap
   radius, ``eps_d``). Changing it means recomputing the fields with ``prepare``.
 
@@ -31,9 +32,28 @@ class Params(NamedTuple):
     away_angle: float = math.pi / 2  # rad, "moving away" threshold (SPEC 6)
     f_update: float = 2.0  # Hz, observation rate
     min_speed: float = 0.2  # m/s, speed floor (SPEC 5)
+    sig_k: float = 1.0  # significance threshold of w(n): bel > mu + sig_k * sigma (SPEC 8: 1)
 
     def as_arrays(self) -> Params:
         return Params(*(jnp.asarray(x, jnp.float32) for x in self))
+
+
+class Temperatures(NamedTuple):
+    """Temperatures of the relaxed planner (SPEC 12), dynamic float leaves.
+
+    Passing a ``Temperatures`` instead of ``None`` to the functions that take one is
+    the static switch between the exact model (``None``, the default everywhere) and
+    the relaxed one: the two are different programs. Each relaxation tends to its
+    exact rule as its temperature goes to 0.
+    """
+
+    tau_w: float = 0.02  # significance in w(n): sigmoid((bel - threshold) / tau_w) (belief units)
+    tau_u: float = 0.05  # target: softmax of log U / tau_u over the candidate cells
+    tau_away: float = 0.1  # rad, moving away: sigmoid((da - away_angle) / tau_away)
+    tau_v: float = 0.02  # m/s, speed floor: smooth max(speed, min_speed)
+
+    def as_arrays(self) -> Temperatures:
+        return Temperatures(*(jnp.asarray(x, jnp.float32) for x in self))
 
 
 class FieldConfig(NamedTuple):

@@ -199,7 +199,8 @@ def prepare(
 # --------------------------------------------------------------------------- planner
 
 
-def _snap(fields: Fields, cell: Int[Array, "2"]) -> tuple[Int[Array, "2"], Bool[Array, ""]]:
+def snap_cell(fields: Fields, cell: Int[Array, "2"]) -> tuple[Int[Array, "2"], Bool[Array, ""]]:
+    """The free cell a position snaps to (SPEC 5, ``Fields.snap``), and whether it snaps."""
     h, w = fields.snap.shape
     inside = (cell[0] >= 0) & (cell[0] < h) & (cell[1] >= 0) & (cell[1] < w)
     idx = fields.snap[jnp.clip(cell[0], 0, h - 1), jnp.clip(cell[1], 0, w - 1)]
@@ -218,9 +219,9 @@ def _plan(
     candidates: Candidates | None = None,
     with_map: bool = True,
 ):
-    person, person_ok = _snap(fields, obs.cell)
+    person, person_ok = snap_cell(fields, obs.cell)
     has_robot = obs.robot_cell[0] >= 0
-    robot_snapped, robot_ok = _snap(fields, obs.robot_cell)
+    robot_snapped, robot_ok = snap_cell(fields, obs.robot_cell)
     robot = jnp.where(has_robot, robot_snapped, person)
     robot_ok = robot_ok | ~has_robot
 
@@ -233,7 +234,7 @@ def _plan(
     log_lik = log_likelihood(params, d_h, theta_opt, obs.theta, obs.speed, reach)
     pri = prior(transition, model.interaction, scene.obj_class, scene.obj_valid, reach, obs.last_object, obs.last_class)
     bel = belief_sequence(first_belief_log(log_lik, pri, reach), transition, n_max)
-    w = help_weights(bel, reach, obj_help)
+    w = help_weights(bel, reach, obj_help, params.sig_k)
     a = object_weights(bel, w, obj_help)
     if candidates is None or with_map:
         u = utility_map(a, fields.inv_dist)

@@ -252,6 +252,7 @@ class Scenario:
     away_angle: float = math.pi / 2
     f_update: float = 2.0
     min_speed: float = 0.2
+    sig_k: float = 1.0  # significance threshold mu + sig_k * sigma (SPEC 8: 1)
     lookahead: float = 1.0
     snap_radius: float = 1.0
     eps_d: float | None = None  # None: the resolution
@@ -362,7 +363,7 @@ def _w_from(sig: np.ndarray, reach: np.ndarray, helps: np.ndarray) -> float:
     return float((sig & helps).sum()) / float(sig.sum())
 
 
-def weights(belief: np.ndarray, reach: np.ndarray, helps: np.ndarray, band: float = 1e-5):
+def weights(belief: np.ndarray, reach: np.ndarray, helps: np.ndarray, band: float = 1e-5, sig_k: float = 1.0):
     """SPEC 8 ``w(n)``; plus, per n, the set of values ``w(n)`` can take when the
     objects within ``band`` (relative) of the threshold fall on either side of it,
     as float32 rounding may put them: almost always just ``{w(n)}``.
@@ -375,7 +376,7 @@ def weights(belief: np.ndarray, reach: np.ndarray, helps: np.ndarray, band: floa
     for b in belief:
         vals = b[reach]
         mu, sigma = vals.mean(), vals.std()
-        thr = mu + sigma
+        thr = mu + sig_k * sigma
         sig = reach & (b > thr * (1 + 1e-12))
         w.append(_w_from(sig, reach, helps))
         sure = reach & (b > thr * (1 + band) + 1e-9)
@@ -460,7 +461,7 @@ def plan(sc: Scenario) -> Result:
         belief.append(belief[-1] @ t)
     belief = np.array(belief)
     helps = sc.help[np.asarray(sc.obj_class)].astype(bool)
-    w, w_options = weights(belief, reach, helps)
+    w, w_options = weights(belief, reach, helps, sig_k=sc.sig_k)
     u = utility_map(sc, dist, belief, w)
     lab = component_partition(free)
     candidates = free & (lab == lab[robot])

@@ -7,7 +7,7 @@ Layers, bottom up (README, "Architecture"):
 
 0. ``errors``, ``grid``, ``padding``: what everything else stands on;
 1. the planner core: ``geodesic``, ``raster``, ``interaction``, ``params``, ``belief``,
-   ``utility``, ``candidates``, ``planner``;
+   ``utility``, ``candidates``, ``planner``, ``relaxed``;
 2. formats and data: ``formats.*``, ``envs.*``, ``datasets.*``;
 3. the simulation: ``sim.*``;
 4. the evaluation and tuning: ``evaluation.*``;
@@ -35,6 +35,7 @@ LAYERS = {
     "utility": 1,
     "candidates": 1,
     "planner": 1,
+    "relaxed": 1,
     "formats": 2,
     "envs": 2,
     "datasets": 2,

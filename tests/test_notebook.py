@@ -92,3 +92,31 @@ def test_reproduce_notebook_executes(tmp_path, monkeypatch):
     ]
     assert len(images) >= 2, "expected Fig. 2 and Fig. 4"
     assert (tmp_path / "fig2_belief_std.png").stat().st_size > 1000
+
+
+TUNING = ROOT / "notebooks" / "03_tuning.ipynb"
+
+
+def test_tuning_notebook_is_saved_without_outputs():
+    nb = nbformat.read(TUNING, as_version=4)
+    code = [c for c in nb.cells if c.cell_type == "code"]
+    assert code and all(not c.outputs and c.execution_count is None for c in code)
+
+
+def test_tuning_notebook_executes(tmp_path, monkeypatch):
+    """A tiny tuning run end to end: loss curves, the tuned parameters, the exact Table I."""
+    name, jupyter_path = _kernel_spec(tmp_path)
+    monkeypatch.setenv("JUPYTER_PATH", str(jupyter_path))
+    nb = nbformat.read(TUNING, as_version=4)
+    client = NotebookClient(
+        nb, kernel_name=name, timeout=600, allow_errors=False, resources={"metadata": {"path": str(tmp_path)}}
+    )
+    client.execute()
+    outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs]
+    assert not [o for o in outputs if o.output_type == "error"]
+    markdown = "".join(o.get("data", {}).get("text/markdown", "") for o in outputs if o.output_type == "display_data")
+    assert "Paired t-tests" in markdown and "tuned" in markdown and "`sig_k`" in markdown
+    images = [o for o in outputs if o.output_type == "display_data" and "image/png" in o.get("data", {})]
+    assert images, "expected the loss curves"
+    text = "".join(o.get("text", "") for o in outputs if o.output_type == "stream")
+    assert "surrogate" in text and "exact" in text and '"eps_d"' in text

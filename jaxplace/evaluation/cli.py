@@ -8,6 +8,9 @@ Writes, into ``--out`` (default ``results/``), as one set (``formats.files.write
 * ``per_trajectory.csv``: one row per trajectory and approach with every metric, so
   anyone can redo the statistics.
 
+``--params FILE`` sets the planner's parameters from a parameters file (the keys of
+a scenario's ``params``, such as ``jaxplace tune``'s ``params.json``); ``--set`` wins.
+
 Bad input (an environment file with no free cell, objects unreachable from each
 other, an unknown class, too few objects for a trajectory of two, a nonsense flag
 value, an ``--out`` that cannot be written) prints one line naming the file and
@@ -93,6 +96,12 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
         help="change a setting (repeatable), e.g. --set robot_speed=0.8; the keys are those of "
         "jaxplace.sim.settings.SETTINGS (simulation, sampling and planner settings)",
     )
+    p.add_argument(
+        "--params",
+        default=None,
+        metavar="FILE",
+        help="planner parameters (keys of a scenario's 'params', e.g. jaxplace tune's params.json); --set wins over it",
+    )
     p.add_argument("--chunk", type=positive_int, default=128, help="trajectories per compiled batch (default 128)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
@@ -116,7 +125,8 @@ def run(args) -> int:
 
     try:
         approaches = inputs.approaches(args.approaches)
-        values = inputs.overrides(args.set)
+        from_file = {} if args.params is None else inputs.params_file(args.params)
+        values = {**from_file, **inputs.overrides(args.set)}
         check_output_dir(args.out, OUTPUT_FILES)
         envs, labels = inputs.environments(args.envs)
         protocol = inputs.protocol(values, envs)
@@ -130,6 +140,8 @@ def run(args) -> int:
             chunk=args.chunk,
             progress=not args.quiet,
         )
+        if args.params is not None:
+            ev.record["params_file"] = {"path": args.params, "values": from_file}
         files = output_files(ev)
         write_folder(args.out, files)
     except InputError as e:

@@ -51,6 +51,21 @@ def overrides(items: list[str]) -> dict:
     return out
 
 
+def params_file(path) -> dict:
+    """A parameters file for ``--params`` (``formats.scenario.load_params_file``) as
+    ``settings.SETTINGS`` values, each checked against its setting's range
+    (``InputError`` naming the file and the key)."""
+    from jaxplace.formats.scenario import load_params_file
+
+    values = load_params_file(path)
+    for key, value in values.items():
+        try:
+            settings_mod.check_value(key, value)
+        except ValueError as e:
+            raise InputError(str(e).partition(": ")[2], file=str(path), field=key) from None
+    return values
+
+
 def protocol(
     values: dict | None = None, envs: list[Environment] | None = None, base: Protocol = Protocol()
 ) -> Protocol:
@@ -152,4 +167,13 @@ def interaction_matrix(value, where: str = "--interaction") -> np.ndarray:
         raise InputError(str(e), field=where) from None
 
 
-__all__ = ["approaches", "check_env", "environments", "interaction_matrix", "load_envs", "overrides", "protocol"]
+__all__ = [
+    "approaches",
+    "check_env",
+    "environments",
+    "interaction_matrix",
+    "load_envs",
+    "overrides",
+    "params_file",
+    "protocol",
+]

@@ -59,6 +59,9 @@ ROBOT_KEYS = ("cell",)
 MODEL_KEYS = ("classes", "matrix")
 ROW_SUM_ATOL = 1e-4  # as interaction.check_interaction
 
+#: Keys of a scenario's ``params`` (and of a parameters file).
+PARAMS_KEYS = PARAM_NAMES + FIELD_NAMES + ("n_max",)
+
 #: Allowed range of each override: (lower bound, lower bound inclusive, upper bound or None).
 PARAM_BOUNDS: dict[str, tuple[float, bool, float | None]] = {
     "eps_a": (0.0, False, None),
@@ -68,6 +71,7 @@ PARAM_BOUNDS: dict[str, tuple[float, bool, float | None]] = {
     "away_angle": (0.0, True, math.pi),
     "f_update": (0.0, False, None),
     "min_speed": (0.0, False, None),
+    "sig_k": (0.0, True, None),
     "lookahead": (0.0, True, None),
     "snap_radius": (0.0, True, None),
     "eps_d": (0.0, False, None),
@@ -154,27 +158,50 @@ def parse_help(obj, where: Where) -> np.ndarray:
     return h
 
 
-def parse_params(obj, where: Where) -> tuple[Params, FieldConfig, int]:
-    """Overrides of ``Params`` and ``FieldConfig`` fields, and ``n_max``."""
+def parse_params(obj, where: Where, base: dict | None = None) -> tuple[Params, FieldConfig, int]:
+    """Overrides of ``Params`` and ``FieldConfig`` fields, and ``n_max``, over
+    ``base`` (checked overrides, e.g. ``load_params_file``'s; the defaults if None)."""
     obj = as_dict(obj, where)
-    allowed = PARAM_NAMES + FIELD_NAMES + ("n_max",)
-    check_keys(obj, allowed, where)
+    check_keys(obj, PARAMS_KEYS, where)
+    values = dict(base or {})
+    for key, value in obj.items():
+        values[key] = _param_value(key, value, where.at(key))
+    return params_from(values)
+
+
+def _param_value(key: str, value, where: Where):
+    if key == "n_max":
+        return number(value, where, integer=True, low=1)
+    if key == "eps_d" and value is None:
+        return None
+    return _bounded(value, where, *PARAM_BOUNDS[key])
+
+
+def params_from(values: dict) -> tuple[Params, FieldConfig, int]:
+    """``Params``, ``FieldConfig`` and ``n_max`` from checked ``{key: value}`` overrides."""
     p, c = Params()._asdict(), FieldConfig()._asdict()
     n_max = N_MAX
-    for key, value in obj.items():
-        wk = where.at(key)
+    for key, v in values.items():
         if key == "n_max":
-            n_max = number(value, wk, integer=True, low=1)
-        elif key == "eps_d" and value is None:
-            c[key] = None
+            n_max = int(v)
         else:
-            v = _bounded(value, wk, *PARAM_BOUNDS[key])
             (p if key in PARAM_NAMES else c)[key] = v
     return Params(**p), FieldConfig(**c), n_max
 
 
-def parse_scenario(obj, where: Where, base_dir: Path | None = None) -> Scenario:
-    """One scenario from its JSON object (see module doc). Raises ``InputError``."""
+def load_params_file(path) -> dict:
+    """A parameters file (``jaxplace tune``'s ``params.json``, for ``--params``): a JSON
+    object with keys of a scenario's ``params``, each value checked. Returns the
+    overrides ``{key: value}``; ``InputError`` naming the file and the key otherwise."""
+    where = Where(file=str(path))
+    obj = as_dict(read_json(Path(path)), where)
+    check_keys(obj, PARAMS_KEYS, where)
+    return {key: _param_value(key, value, where.at(key)) for key, value in obj.items()}
+
+
+def parse_scenario(obj, where: Where, base_dir: Path | None = None, params: dict | None = None) -> Scenario:
+    """One scenario from its JSON object (see module doc). Raises ``InputError``.
+    ``params``: checked overrides under the scenario's own ``params`` (which win)."""
     obj = as_dict(obj, where)
     env = parse_environment(obj, where, base_dir, name=f"scenario {where.scenario}", extra_keys=SCENARIO_KEYS)
 
@@ -206,9 +233,9 @@ def parse_scenario(obj, where: Where, base_dir: Path | None = None) -> Scenario:
     if obj.get("interaction_model") is not None:
         interaction = parse_interaction_model(obj["interaction_model"], where.at("interaction_model"))
     help_ = parse_help(obj["help"], where.at("help")) if obj.get("help") is not None else default_help()
-    params, config, n_max = Params(), FieldConfig(), N_MAX
+    params_, config, n_max = params_from(params or {})
     if obj.get("params") is not None:
-        params, config, n_max = parse_params(obj["params"], where.at("params"))
+        params_, config, n_max = parse_params(obj["params"], where.at("params"), params)
     return Scenario(
         env=env,
         person_cell=cell,
@@ -219,14 +246,17 @@ def parse_scenario(obj, where: Where, base_dir: Path | None = None) -> Scenario:
         robot_cell=robot_cell,
         interaction=interaction,
         help=help_,
-        params=params,
+        params=params_,
         config=config,
         n_max=n_max,
     )
 
 
-def parse_scenarios(obj, file: str | None = None, base_dir: Path | None = None) -> list[Scenario]:
-    """A file's JSON: one scenario object, or ``{"scenarios": [...]}``."""
+def parse_scenarios(
+    obj, file: str | None = None, base_dir: Path | None = None, params: dict | None = None
+) -> list[Scenario]:
+    """A file's JSON: one scenario object, or ``{"scenarios": [...]}`` (``params``: as
+    ``parse_scenario``)."""
     top = Where(file=file)
     if not isinstance(obj, dict):
         raise top.error('must be a scenario object or {"scenarios": [...]}')
@@ -237,13 +267,15 @@ def parse_scenarios(obj, file: str | None = None, base_dir: Path | None = None) 
             raise top.at("scenarios").error("must be a non-empty list of scenario objects")
     else:
         items = [obj]
-    return [parse_scenario(s, Where(file=file, scenario=i), base_dir) for i, s in enumerate(items)]
+    return [parse_scenario(s, Where(file=file, scenario=i), base_dir, params) for i, s in enumerate(items)]
 
 
-def load_scenarios(path) -> list[Scenario]:
-    """Parse a scenario file; ``map_file`` paths are relative to it."""
+def load_scenarios(path, params: dict | None = None) -> list[Scenario]:
+    """Parse a scenario file; ``map_file`` paths are relative to it. ``params``:
+    overrides every scenario starts from (``load_params_file``; a scenario's own
+    ``params`` win)."""
     path = Path(path)
-    return parse_scenarios(read_json(path), str(path), path.parent)
+    return parse_scenarios(read_json(path), str(path), path.parent, params)
 
 
 # --------------------------------------------------------------------------- batching
@@ -391,11 +423,13 @@ def plan_file(path) -> dict:
 __all__ = [
     "InputError",
     "Scenario",
+    "load_params_file",
     "load_scenarios",
     "parse_interaction_model",
     "parse_params",
     "parse_scenario",
     "parse_scenarios",
+    "params_from",
     "plan_file",
     "plan_scenarios",
     "prepare_batch",

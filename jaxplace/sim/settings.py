@@ -157,6 +157,7 @@ SETTINGS: dict[str, Setting] = {
     "alpha_t": _s("planner", float, 0.0, False, None, "exponent of the time term"),
     "away_angle": _s("planner", float, 0.0, False, math.pi, "rad, 'moving away' threshold"),
     "min_speed": _s("planner", float, 0.0, True, None, "m/s, speed floor of the observation"),
+    "sig_k": _s("planner", float, 0.0, False, None, "significance threshold of w(n): bel > mean + sig_k * std"),
     "f_update": _s(
         "planner", float, 0.0, True, 100.0, "Hz, planner update rate (also sets the loop's steps per update)"
     ),

@@ -1,0 +1,330 @@
+"""Tuning (``jaxplace tune``): the parameter space, the objectives, the fit, and bad input.
+
+* ``encode`` / ``decode`` keep every parameter in its valid range (reparametrisation,
+  no clipping) and invert each other.
+* The surrogate's streams see what the closed loop sees: the calls for help counted
+  from the person records equal the exact simulator's calls on the same trajectories.
+* The objectives' gradients are finite and equal central finite differences.
+* The prediction objective recovers known likelihood exponents from observations
+  whose next objects were drawn from the exact planner's belief with them.
+* Bad input to ``tune`` and to ``--params`` is one line naming the file or flag and
+  the field, exit status 2, nothing written.
+
+The closed-loop cases run on ``test_sim``'s small world and protocol (shared shapes).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import replace
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from test_sim import PROTO, WAYPOINTS, corridor_env, flat_env, make_traj  # noqa: I001  (tests/ is on sys.path)
+
+import jaxplace as jp
+from jaxplace.cli import main
+from jaxplace.evaluation import cli as evaluate_cli
+from jaxplace.evaluation import surrogate, tune
+from jaxplace.formats.environment import Environment
+from jaxplace.formats.scenario import load_scenarios, plan_scenarios
+from jaxplace.interaction import CLASS_INDEX
+from jaxplace.params import Params, Temperatures
+from jaxplace.planner import default_model
+from jaxplace.sim.driver import simulate
+from jaxplace.sim.world import build_world, scene
+
+COLD = Temperatures(tau_w=1e-6, tau_u=1e-4, tau_away=1e-6, tau_v=1e-6)
+
+
+# --------------------------------------------------------------------------- parameter space
+
+
+def test_decode_keeps_every_parameter_in_range_and_inverts_encode():
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        z = {k: jnp.float32(rng.normal(0, 4)) for k in tune.TUNED}
+        v = tune.host_values(tune.decode(z))
+        assert all(math.isfinite(x) for x in v.values())
+        for k, how in tune.TUNED.items():
+            assert v[k] >= 0 if how == "softplus" else v[k] > 0
+        assert v["away_angle"] < math.pi
+        back = tune.host_values(tune.decode(tune.encode(v)))
+        for k in tune.TUNED:
+            assert back[k] == pytest.approx(v[k], rel=1e-4, abs=1e-6)
+    d = tune.default_values(0.25)
+    assert tune.host_values(tune.decode(tune.encode(d))) == pytest.approx(d, rel=1e-6)
+    assert d["eps_d"] == 0.25 and d["sig_k"] == 1.0  # SPEC's values
+
+
+# --------------------------------------------------------------------------- streams and objectives
+
+
+@pytest.fixture(scope="module")
+def small():
+    envs = [replace(e, waypoints=wp) for e, wp in zip([corridor_env(), flat_env()], WAYPOINTS)]
+    world, _ = build_world(envs)
+    rows = [
+        (0, [0, 2, 1, 3], [2.0, 3.3, 1.7, 2.55], [0.0, 0.8, 1.3, 1.1], None, (1, 21)),
+        (0, [4, 1, 0, 3, 1], [1.5, 2.0, 2.0, 1.0, 3.0], [0.0, 1.0, 0.9, 1.2, 0.7], None, (1, 3)),
+        (1, [0, 2, 3, 1], [2.0, 1.0, 2.5, 1.0], [0.0, 1.0, 0.7, 1.3], [-1, 0, -1, 1], (3, 3)),
+        (1, [3, 1, 2, 0, 2], [1.0, 2.0, 1.2, 1.0, 2.0], [0.0, 0.9, 1.1, 1.0, 0.8], None, (6, 8)),
+    ]
+    traj = make_traj(rows)
+    model = default_model()
+    n_cand = surrogate.candidate_count(world, model, [0, 1])
+    ss = surrogate.build_streams(PROTO, world, model, traj, 0, [0, 1], num_candidates=n_cand, dims=4)
+    inp = surrogate.inputs_of(ss, model)
+    return world, traj, model, ss, inp
+
+
+def test_streams_count_the_calls_of_the_closed_loop(small):
+    world, traj, model, ss, _ = small
+    res = simulate(PROTO, world, traj, ("jaxplace",), model, seed=0)
+    order = np.argsort(np.asarray(traj.env), kind="stable")  # streams run environment by environment
+    exact = np.asarray(res.metrics.calls)[order, 0]
+    assert exact.sum() > 0
+    np.testing.assert_array_equal(ss.calls, exact)
+    # every active planner update is in the streams, once
+    assert int(np.asarray(ss.stream.active).sum()) == int(np.sum(np.ceil(np.asarray(res.duration_s) * 2.0 - 1e-6)))
+
+
+@pytest.mark.parametrize("kind", surrogate.OBJECTIVES)
+def test_objective_gradients_are_finite_and_equal_finite_differences(small, kind):
+    *_, inp = small
+    n_max = PROTO.static.n_max
+
+    def f(z):
+        return surrogate.objective(tune.decode(z), inp, kind=kind, n_max=n_max).loss
+
+    vg = jax.jit(jax.value_and_grad(f))
+    fj = jax.jit(f)
+    z0 = tune.encode({**tune.default_values(0.25), "eps_d": 0.8, "alpha_t": 1.4})
+    value, g = vg(z0)
+    assert np.isfinite(float(value)) and all(np.isfinite(float(x)) for x in g.values())
+    moving = 0
+    for k in ("alpha_a", "alpha_t", "eps_t", "min_speed", "sig_k", "eps_d"):
+        h = 1e-2
+        up = {**z0, k: z0[k] + h}
+        down = {**z0, k: z0[k] - h}
+        fd = (float(fj(up)) - float(fj(down))) / (2 * h)
+        assert float(g[k]) == pytest.approx(fd, rel=0.1, abs=5e-3), (kind, k, float(g[k]), fd)
+        moving += abs(fd) > 5e-3
+    assert moving >= 2
+    if kind == "prediction":  # the weighting parameters do not act on the belief
+        assert float(g["sig_k"]) == 0.0 and float(g["eps_d"]) == 0.0
+
+
+def test_objective_compiles_once(small):
+    *_, inp = small
+    z = tune.encode(tune.default_values())
+    surrogate.objective_jit(tune.decode(z), inp, kind="assistance", n_max=PROTO.static.n_max)
+    size = surrogate.objective_jit._cache_size()
+    z2 = {k: v + 0.1 for k, v in z.items()}
+    surrogate.objective_jit(tune.decode(z2), inp, kind="assistance", n_max=PROTO.static.n_max)
+    assert surrogate.objective_jit._cache_size() == size
+
+
+# --------------------------------------------------------------------------- recovering known exponents
+
+
+def room_env() -> Environment:
+    free = np.zeros((12, 16), bool)
+    free[1:11, 1:15] = True
+    free[5, 4:11] = False  # a wall in the middle
+    objs = [
+        ("bed", (1, 1)),
+        ("cup", (1, 14)),
+        ("chair", (10, 1)),
+        ("sofa", (10, 14)),
+        ("table", (6, 7)),
+        ("toilet", (3, 8)),
+        ("laptop", (8, 12)),
+    ]
+    return Environment(
+        free,
+        0.25,
+        np.array([c for _, c in objs], np.int32),
+        np.array([CLASS_INDEX[n] for n, _ in objs], np.int32),
+        name="room",
+    )
+
+
+TRUE = {"alpha_a": 1.6, "alpha_t": 0.6}
+#: Recovery tolerance of each exponent (absolute), for 3000 observations.
+TOLERANCE = 0.15
+
+
+def synthetic_inputs(world, model, n: int, seed: int):
+    """``n`` observations in the room, each with its next object drawn from the exact
+    planner's bel^1 under the true exponents."""
+    rng = np.random.default_rng(seed)
+    we = jax.tree_util.tree_map(lambda x: x[0], world)
+    free = np.argwhere(np.asarray(we.free))
+    k = int(np.asarray(we.obj_valid).sum())
+    cells = free[rng.integers(len(free), size=n)]
+    obs = jp.Observation(
+        jnp.asarray(cells, jnp.int32),
+        jnp.asarray(rng.uniform(-math.pi, math.pi, n), jnp.float32),
+        jnp.asarray(rng.uniform(0.3, 1.5, n), jnp.float32),
+        jnp.asarray(rng.integers(k, size=n), jnp.int32),
+        jnp.full((n,), -1, jnp.int32),
+        jnp.full((n, 2), -1, jnp.int32),
+    )
+    truth = Params(alpha_a=TRUE["alpha_a"], alpha_t=TRUE["alpha_t"]).as_arrays()
+    bel = np.asarray(jax.jit(jp.plan_states)(truth, scene(we), we.fields, model, obs).belief[:, 0], np.float64)
+    nxt = np.array([rng.choice(bel.shape[1], p=b / b.sum()) for b in bel], np.int32)
+    n_max = PROTO.static.n_max
+    next_obj = np.full((n, n_max), -1, np.int32)
+    next_obj[:, 0] = nxt
+    data, _ = surrogate.env_data(world, 0, model, num_candidates=surrogate.candidate_count(world, model, [0]), dims=2)
+    minus = jnp.full((n,), -1, jnp.int32)
+    stream = surrogate.Stream(
+        obs, jnp.ones((n,), bool), jnp.zeros((n,), bool), minus, minus, minus, jnp.asarray(next_obj), minus + 1
+    )
+    stack = lambda x: jnp.asarray(x)[None]  # noqa: E731
+    return surrogate.Inputs(
+        jax.tree_util.tree_map(stack, data),
+        jax.tree_util.tree_map(stack, stream),
+        model,
+        COLD.as_arrays(),
+        surrogate.AssistanceSettings().as_arrays(),
+        Params().as_arrays(),
+        jnp.ones((1,), bool),
+    )
+
+
+def test_prediction_objective_recovers_known_exponents():
+    world, _ = build_world([room_env()])
+    rng = np.random.default_rng(1)
+    model = jp.make_model(rng.dirichlet(np.ones(17) * 0.5, size=17))
+    train = synthetic_inputs(world, model, 3000, 2)
+    val = synthetic_inputs(world, model, 500, 3)
+    n_max = PROTO.static.n_max
+    fixed = {k: jnp.float32(v) for k, v in tune.default_values(0.25).items()}
+
+    def loss(z, inp):
+        values = {**fixed, "alpha_a": jax.nn.softplus(z["a"]), "alpha_t": jax.nn.softplus(z["t"])}
+        return surrogate.objective(values, inp, kind="prediction", n_max=n_max).loss
+
+    z0 = {"a": jnp.float32(math.log(math.e - 1)), "t": jnp.float32(math.log(math.e - 1))}  # both exponents 1
+    res = tune.fit(loss, train, val, z0, tune.FitSettings(steps=120, learning_rate=0.1, eval_every=10, patience=100))
+    got = {"alpha_a": float(jax.nn.softplus(res.best["a"])), "alpha_t": float(jax.nn.softplus(res.best["t"]))}
+    for k in TRUE:
+        assert got[k] == pytest.approx(TRUE[k], abs=TOLERANCE), got
+    assert res.history.validation[-1] < res.history.validation[0]
+
+
+# --------------------------------------------------------------------------- --params
+
+
+SCENARIO = {
+    "resolution": 0.25,
+    "map": ["#########", "#.......#", "#.##.##.#", "#.......#", "#########"],
+    "objects": [{"class": "bed", "cell": [1, 1]}, {"class": "cup", "cell": [3, 7]}, {"class": "table", "cell": [1, 7]}],
+    "human": {"cell": [3, 4], "theta": 0.3, "speed": 0.5},
+}
+
+
+def test_a_params_file_applies_unless_a_scenario_sets_its_own(tmp_path):
+    pf = tmp_path / "params.json"
+    pf.write_text(json.dumps({"alpha_a": 3.0, "eps_t": 0.5, "sig_k": 0.5}))
+    sc = tmp_path / "s.json"
+    own = {**SCENARIO, "params": {"alpha_a": 1.0}}
+    sc.write_text(json.dumps({"scenarios": [SCENARIO, own]}))
+    from jaxplace.formats.scenario import load_params_file
+
+    values = load_params_file(pf)
+    a, b = load_scenarios(sc, values)
+    assert a.params.alpha_a == 3.0 and a.params.eps_t == 0.5 and a.params.sig_k == 0.5
+    assert b.params.alpha_a == 1.0 and b.params.eps_t == 0.5  # its own key wins, the file fills the rest
+    ref = tmp_path / "r.json"
+    ref.write_text(json.dumps({**SCENARIO, "params": {"alpha_a": 3.0, "eps_t": 0.5, "sig_k": 0.5}}))
+    assert plan_scenarios([a]) == plan_scenarios(load_scenarios(ref))
+
+
+def test_plan_with_params_file_end_to_end(tmp_path, capsys):
+    pf = tmp_path / "params.json"
+    pf.write_text(json.dumps({"alpha_t": 2.0}))
+    sc = tmp_path / "s.json"
+    sc.write_text(json.dumps(SCENARIO))
+    assert main(["plan", str(sc), "--params", str(pf)]) == 0
+    with_file = json.loads(capsys.readouterr().out)
+    assert main(["plan", str(sc)]) == 0
+    without = json.loads(capsys.readouterr().out)
+    assert with_file["results"][0]["valid"] and with_file["results"][0]["belief"] != without["results"][0]["belief"]
+
+
+BAD_PARAMS = {
+    "unknown key": ({"alpha_a": 1.0, "warp": 2.0}, "warp"),
+    "negative": ({"eps_a": -0.1}, "eps_a"),
+    "non-finite": ('__RAW__{"alpha_t": Infinity}', "alpha_t"),
+    "huge": ('__RAW__{"eps_d": 1e999}', "eps_d"),
+    "not a number": ({"sig_k": "high"}, "sig_k"),
+}
+
+
+def _write_params(path, obj):
+    path.write_text(obj[len("__RAW__") :] if isinstance(obj, str) else json.dumps(obj))
+    return path
+
+
+@pytest.mark.parametrize("case", sorted(BAD_PARAMS))
+def test_bad_params_file_one_line_exit_2_nothing_written(case, tmp_path, capsys):
+    obj, field = BAD_PARAMS[case]
+    pf = _write_params(tmp_path / "bad_params.json", obj)
+    sc = tmp_path / "s.json"
+    sc.write_text(json.dumps(SCENARIO))
+    out = tmp_path / "plan.json"
+    assert main(["plan", str(sc), "--params", str(pf), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and str(pf) in err and f"'{field}'" in err, err
+    assert not out.exists()
+    out_dir = tmp_path / "ev"
+    rc = evaluate_cli.main(["--params", str(pf), "--envs", "home_0,home_1", "--out", str(out_dir), "--quiet"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and len(err.splitlines()) == 1 and str(pf) in err and f"'{field}'" in err, err
+    assert not out_dir.exists()
+
+
+# --------------------------------------------------------------------------- bad input to tune
+
+
+BAD_TUNE = {
+    "unknown objective": (["--objective", "speed"], "--objective"),
+    "one environment: an empty split": (["--envs", "home_0"], "--envs"),
+    "fewer trajectories than environments": (
+        ["--envs", "home_0,home_1,home_2", "--trajectories", "2"],
+        "--trajectories",
+    ),
+    "held-out homes tuned on": (["--envs", "home_0,home_1", "--test-envs", "home_1"], "--test-envs"),
+    "every built-in home tuned on": (["--envs", ",".join(f"home_{i}" for i in range(8))], "--test-envs"),
+    "zero steps": (["--steps", "0"], "--steps"),
+    "negative travel weight": (["--travel-weight", "-1"], "--travel-weight"),
+    "no such environment": (["--envs", "nowhere.json,home_0"], "--envs"),
+    "real on two homes": (["--trajectories", "real", "--envs", "home_0,home_1"], "--envs"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_TUNE))
+def test_bad_tune_input_one_line_exit_2_nothing_written(case, tmp_path, capsys):
+    flags, field = BAD_TUNE[case]
+    out = tmp_path / "tuned"
+    rc = main(["tune", *flags, "--out", str(out), "--quiet"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2
+    assert len(err.splitlines()) == 1 and field in err, err
+    assert not out.exists()
+
+
+def test_tune_trajectory_file_names_the_file(tmp_path, capsys):
+    f = tmp_path / "recorded.json"
+    f.write_text("{}")
+    out = tmp_path / "tuned"
+    assert main(["tune", "--envs", "home_0,home_1", "--trajectories", str(f), "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and str(f) in err and "'--trajectories'" in err
+    assert not out.exists()
