@@ -10,7 +10,7 @@ the same trajectories (``sim.driver.simulate``, jaxplace only), the unit of cost
 random search. Numbers are medians of ``--repeats`` calls after a warm-up call.
 
     python experiments/bench_tune.py --out experiments/results/bench_tune_cpu.json
-    python experiments/bench_tune.py --trajectories 64,256,1024 --out experiments/results/bench_tune_gpu.json
+    python experiments/bench_tune.py --trajectories 64,256,1024 --lanes 16 --out experiments/results/bench_tune_gpu.json
 """
 
 from __future__ import annotations
@@ -29,6 +29,7 @@ def main(argv=None) -> int:
     ap.add_argument("--trajectories", default="16,32,64", help="training trajectories per batch (comma-separated)")
     ap.add_argument("--homes", type=int, default=4, help="generated training homes (default 4)")
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--lanes", type=int, default=None, help="streams per home (default: 1 on CPUs, 16 else)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default=None, help="write the results (JSON) here")
     args = ap.parse_args(argv)
@@ -38,6 +39,7 @@ def main(argv=None) -> int:
     from jaxplace.evaluation import pipeline, surrogate, tune
 
     sizes = [int(x) for x in args.trajectories.split(",")]
+    lanes = args.lanes or (1 if jax.default_backend() == "cpu" else 16)
     envs = tune.generated_homes(args.seed)[: args.homes]
     t0 = time.perf_counter()
     su = pipeline.setup(envs, max(sizes), args.seed)
@@ -71,7 +73,7 @@ def main(argv=None) -> int:
         trajs = tune.subset(su.trajectories, idx)
         t = time.perf_counter()
         ss = surrogate.build_streams(
-            su.protocol, su.world, su.model, trajs, args.seed, range(len(envs)), num_candidates=n_cand
+            su.protocol, su.world, su.model, trajs, args.seed, range(len(envs)), num_candidates=n_cand, lanes=lanes
         )
         streams_s = time.perf_counter() - t
         inp = surrogate.inputs_of(ss, su.model)
@@ -88,6 +90,7 @@ def main(argv=None) -> int:
         updates = int(np.asarray(ss.stream.active).sum())
         row = {
             "trajectories": n,
+            "lanes": lanes,
             "planner_updates": updates,
             "padded_updates": int(np.prod(np.asarray(ss.stream.active).shape)),
             "candidates_padded": n_cand,

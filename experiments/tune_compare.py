@@ -51,7 +51,7 @@ def main(argv=None) -> int:
     lam = config.surrogate.travel_weight
     t0 = time.perf_counter()
     su = pipeline.setup(tune.generated_homes(args.seed), args.trajectories, args.seed)
-    train, val = tune.env_splits(su, None)
+    train, val = tune.env_splits(su)
     setup_s = time.perf_counter() - t0
     n_max = su.protocol.static.n_max
 

@@ -1,7 +1,7 @@
 """jaxplace: human-aware placement of service robots, in JAX.
 
 The public face of the planner core (grid, distance fields, interaction model,
-belief, utility, planner): everything a user of the planner needs is re-exported
+belief, utility, planner, and the relaxed planner of SPEC 12): everything a user of the planner needs is re-exported
 here. The file formats (``jaxplace.formats``), datasets (``jaxplace.datasets``,
 ``jaxplace.envs``), the closed-loop simulation (``jaxplace.sim``), the evaluation
 (``jaxplace.evaluation``), the command line and the figures (``jaxplace.plots``)
@@ -17,6 +17,7 @@ from jaxplace.belief import (
     log_likelihood,
     prior,
     significant,
+    soft_significant,
 )
 from jaxplace.candidates import Candidates, Pruning, prune
 from jaxplace.geodesic import (
@@ -41,7 +42,7 @@ from jaxplace.interaction import (
     transition_operator,
     uniform_interaction,
 )
-from jaxplace.params import N_MAX, FieldConfig, Params
+from jaxplace.params import N_MAX, FieldConfig, Params, Temperatures
 from jaxplace.planner import (
     Fields,
     Model,
@@ -61,6 +62,7 @@ from jaxplace.planner import (
     snap_index,
     static_sizes,
 )
+from jaxplace.relaxed import SoftPlan, soft_plan
 from jaxplace.utility import horizon_coefficients, inverse_distance, object_weights, select_target, utility_map
 
 __version__ = "0.1.0"

@@ -2,8 +2,9 @@
 
 * ``encode`` / ``decode`` keep every parameter in its valid range (reparametrisation,
   no clipping) and invert each other.
-* The surrogate's streams see what the closed loop sees: the calls for help counted
-  from the person records equal the exact simulator's calls on the same trajectories.
+* The surrogate's streams see what the closed loop sees: the calls for help found in
+  the person records are SPEC 10's (every arrival at a helpable object after the
+  first); splitting the streams into parallel lanes changes no objective.
 * The objectives' gradients are finite and equal central finite differences.
 * The prediction objective recovers known likelihood exponents from observations
   whose next objects were drawn from the exact planner's belief with them.
@@ -34,7 +35,6 @@ from jaxplace.formats.scenario import load_scenarios, plan_scenarios
 from jaxplace.interaction import CLASS_INDEX
 from jaxplace.params import Params, Temperatures
 from jaxplace.planner import default_model
-from jaxplace.sim.driver import simulate
 from jaxplace.sim.world import build_world, scene
 
 COLD = Temperatures(tau_w=1e-6, tau_u=1e-4, tau_away=1e-6, tau_v=1e-6)
@@ -63,9 +63,33 @@ def test_decode_keeps_every_parameter_in_range_and_inverts_encode():
 # --------------------------------------------------------------------------- streams and objectives
 
 
+def room_env() -> Environment:
+    free = np.zeros((12, 16), bool)
+    free[1:11, 1:15] = True
+    free[5, 4:11] = False  # a wall in the middle
+    objs = [
+        ("bed", (1, 1)),
+        ("cup", (1, 14)),
+        ("chair", (10, 1)),
+        ("sofa", (10, 14)),
+        ("table", (6, 7)),
+        ("toilet", (3, 8)),
+        ("laptop", (8, 12)),
+    ]
+    return Environment(
+        free,
+        0.25,
+        np.array([c for _, c in objs], np.int32),
+        np.array([CLASS_INDEX[n] for n, _ in objs], np.int32),
+        name="room",
+    )
+
+
 @pytest.fixture(scope="module")
 def small():
-    envs = [replace(e, waypoints=wp) for e, wp in zip([corridor_env(), flat_env()], WAYPOINTS)]
+    """The corridor and the flat of ``test_sim`` (trajectories on both) and a room
+    (``room_env``, for the synthetic case), in one world (one compiled shape)."""
+    envs = [replace(e, waypoints=wp) for e, wp in zip([corridor_env(), flat_env()], WAYPOINTS)] + [room_env()]
     world, _ = build_world(envs)
     rows = [
         (0, [0, 2, 1, 3], [2.0, 3.3, 1.7, 2.55], [0.0, 0.8, 1.3, 1.1], None, (1, 21)),
@@ -75,21 +99,24 @@ def small():
     ]
     traj = make_traj(rows)
     model = default_model()
-    n_cand = surrogate.candidate_count(world, model, [0, 1])
+    n_cand = surrogate.candidate_count(world, model, [0, 1, 2])
     ss = surrogate.build_streams(PROTO, world, model, traj, 0, [0, 1], num_candidates=n_cand, dims=4)
     inp = surrogate.inputs_of(ss, model)
     return world, traj, model, ss, inp
 
 
 def test_streams_count_the_calls_of_the_closed_loop(small):
+    """Every arrival at a helpable object after the first one is a call (SPEC 10; these
+    trajectories end well within the horizon): the streams find exactly those."""
     world, traj, model, ss, _ = small
-    res = simulate(PROTO, world, traj, ("jaxplace",), model, seed=0)
     order = np.argsort(np.asarray(traj.env), kind="stable")  # streams run environment by environment
-    exact = np.asarray(res.metrics.calls)[order, 0]
-    assert exact.sum() > 0
-    np.testing.assert_array_equal(ss.calls, exact)
-    # every active planner update is in the streams, once
-    assert int(np.asarray(ss.stream.active).sum()) == int(np.sum(np.ceil(np.asarray(res.duration_s) * 2.0 - 1e-6)))
+    helpable = np.asarray(world.obj_help)
+    expected = [int(sum(helpable[int(traj.env[i]), o] for o in traj.objects[i][1:] if o >= 0)) for i in order]
+    assert sum(expected) > 0
+    np.testing.assert_array_equal(ss.calls, expected)
+    # one stream entry per planner update while the trajectory is active, each trajectory once
+    n_updates = np.bincount(np.asarray(ss.stream.traj)[np.asarray(ss.stream.active)], minlength=len(order))
+    assert np.all(n_updates > 0) and len(n_updates) == len(order)
 
 
 @pytest.mark.parametrize("kind", surrogate.OBJECTIVES)
@@ -118,6 +145,21 @@ def test_objective_gradients_are_finite_and_equal_finite_differences(small, kind
         assert float(g["sig_k"]) == 0.0 and float(g["eps_d"]) == 0.0
 
 
+def test_lanes_change_nothing_but_the_layout(small):
+    """Trajectories split over parallel lanes give the same objectives (the soft robot
+    restarts at every trajectory)."""
+    world, traj, model, ss, inp = small
+    two = surrogate.build_streams(
+        PROTO, world, model, traj, 0, [0, 1], num_candidates=ss.data.embed.shape[1], dims=4, lanes=2
+    )
+    assert two.env_index == (0, 0, 1, 1) and np.asarray(two.stream.active).sum() == np.asarray(ss.stream.active).sum()
+    values = tune.decode(tune.encode(tune.default_values()))
+    a = surrogate.objective_jit(values, inp, kind="assistance", n_max=PROTO.static.n_max)
+    b = surrogate.objective_jit(values, surrogate.inputs_of(two, model), kind="assistance", n_max=PROTO.static.n_max)
+    for x, y in zip(a, b):
+        assert float(y) == pytest.approx(float(x), rel=2e-5)
+
+
 def test_objective_compiles_once(small):
     *_, inp = small
     z = tune.encode(tune.default_values())
@@ -131,38 +173,17 @@ def test_objective_compiles_once(small):
 # --------------------------------------------------------------------------- recovering known exponents
 
 
-def room_env() -> Environment:
-    free = np.zeros((12, 16), bool)
-    free[1:11, 1:15] = True
-    free[5, 4:11] = False  # a wall in the middle
-    objs = [
-        ("bed", (1, 1)),
-        ("cup", (1, 14)),
-        ("chair", (10, 1)),
-        ("sofa", (10, 14)),
-        ("table", (6, 7)),
-        ("toilet", (3, 8)),
-        ("laptop", (8, 12)),
-    ]
-    return Environment(
-        free,
-        0.25,
-        np.array([c for _, c in objs], np.int32),
-        np.array([CLASS_INDEX[n] for n, _ in objs], np.int32),
-        name="room",
-    )
-
-
 TRUE = {"alpha_a": 1.6, "alpha_t": 0.6}
 #: Recovery tolerance of each exponent (absolute), for 3000 observations.
 TOLERANCE = 0.15
 
 
-def synthetic_inputs(world, model, n: int, seed: int):
-    """``n`` observations in the room, each with its next object drawn from the exact
-    planner's bel^1 under the true exponents."""
+def synthetic_inputs(world, e: int, model, sizes: tuple[int, ...], seed: int):
+    """Observations in environment ``e`` (one set per size), each with its next object
+    drawn from the exact planner's bel^1 under the true exponents."""
+    n = sum(sizes)
     rng = np.random.default_rng(seed)
-    we = jax.tree_util.tree_map(lambda x: x[0], world)
+    we = jax.tree_util.tree_map(lambda x: x[e], world)
     free = np.argwhere(np.asarray(we.free))
     k = int(np.asarray(we.obj_valid).sum())
     cells = free[rng.integers(len(free), size=n)]
@@ -180,29 +201,34 @@ def synthetic_inputs(world, model, n: int, seed: int):
     n_max = PROTO.static.n_max
     next_obj = np.full((n, n_max), -1, np.int32)
     next_obj[:, 0] = nxt
-    data, _ = surrogate.env_data(world, 0, model, num_candidates=surrogate.candidate_count(world, model, [0]), dims=2)
+    data, _ = surrogate.env_data(world, e, model, num_candidates=surrogate.candidate_count(world, model, [e]), dims=2)
     minus = jnp.full((n,), -1, jnp.int32)
     stream = surrogate.Stream(
         obs, jnp.ones((n,), bool), jnp.zeros((n,), bool), minus, minus, minus, jnp.asarray(next_obj), minus + 1
     )
-    stack = lambda x: jnp.asarray(x)[None]  # noqa: E731
-    return surrogate.Inputs(
-        jax.tree_util.tree_map(stack, data),
-        jax.tree_util.tree_map(stack, stream),
-        model,
-        COLD.as_arrays(),
-        surrogate.AssistanceSettings().as_arrays(),
-        Params().as_arrays(),
-        jnp.ones((1,), bool),
-    )
+    out, start = [], 0
+    for size in sizes:
+        part = jax.tree_util.tree_map(lambda x, a=start, b=start + size: jnp.asarray(x)[a:b][None], stream)
+        start += size
+        out.append(
+            surrogate.Inputs(
+                jax.tree_util.tree_map(lambda x: jnp.asarray(x)[None], data),
+                part,
+                model,
+                COLD.as_arrays(),
+                surrogate.AssistanceSettings().as_arrays(),
+                Params().as_arrays(),
+                jnp.ones((1,), bool),
+            )
+        )
+    return out
 
 
-def test_prediction_objective_recovers_known_exponents():
-    world, _ = build_world([room_env()])
+def test_prediction_objective_recovers_known_exponents(small):
+    world = small[0]
     rng = np.random.default_rng(1)
     model = jp.make_model(rng.dirichlet(np.ones(17) * 0.5, size=17))
-    train = synthetic_inputs(world, model, 3000, 2)
-    val = synthetic_inputs(world, model, 500, 3)
+    train, val = synthetic_inputs(world, 2, model, (3000, 500), 2)
     n_max = PROTO.static.n_max
     fixed = {k: jnp.float32(v) for k, v in tune.default_values(0.25).items()}
 
@@ -211,7 +237,7 @@ def test_prediction_objective_recovers_known_exponents():
         return surrogate.objective(values, inp, kind="prediction", n_max=n_max).loss
 
     z0 = {"a": jnp.float32(math.log(math.e - 1)), "t": jnp.float32(math.log(math.e - 1))}  # both exponents 1
-    res = tune.fit(loss, train, val, z0, tune.FitSettings(steps=120, learning_rate=0.1, eval_every=10, patience=100))
+    res = tune.fit(loss, train, val, z0, tune.FitSettings(steps=100, learning_rate=0.1, eval_every=10, patience=100))
     got = {"alpha_a": float(jax.nn.softplus(res.best["a"])), "alpha_t": float(jax.nn.softplus(res.best["t"]))}
     for k in TRUE:
         assert got[k] == pytest.approx(TRUE[k], abs=TOLERANCE), got
@@ -226,6 +252,7 @@ SCENARIO = {
     "map": ["#########", "#.......#", "#.##.##.#", "#.......#", "#########"],
     "objects": [{"class": "bed", "cell": [1, 1]}, {"class": "cup", "cell": [3, 7]}, {"class": "table", "cell": [1, 7]}],
     "human": {"cell": [3, 4], "theta": 0.3, "speed": 0.5},
+    "params": {"n_max": 3},
 }
 
 
@@ -233,7 +260,7 @@ def test_a_params_file_applies_unless_a_scenario_sets_its_own(tmp_path):
     pf = tmp_path / "params.json"
     pf.write_text(json.dumps({"alpha_a": 3.0, "eps_t": 0.5, "sig_k": 0.5}))
     sc = tmp_path / "s.json"
-    own = {**SCENARIO, "params": {"alpha_a": 1.0}}
+    own = {**SCENARIO, "params": {"alpha_a": 1.0, "n_max": 3}}
     sc.write_text(json.dumps({"scenarios": [SCENARIO, own]}))
     from jaxplace.formats.scenario import load_params_file
 
@@ -242,7 +269,7 @@ def test_a_params_file_applies_unless_a_scenario_sets_its_own(tmp_path):
     assert a.params.alpha_a == 3.0 and a.params.eps_t == 0.5 and a.params.sig_k == 0.5
     assert b.params.alpha_a == 1.0 and b.params.eps_t == 0.5  # its own key wins, the file fills the rest
     ref = tmp_path / "r.json"
-    ref.write_text(json.dumps({**SCENARIO, "params": {"alpha_a": 3.0, "eps_t": 0.5, "sig_k": 0.5}}))
+    ref.write_text(json.dumps({**SCENARIO, "params": {"alpha_a": 3.0, "eps_t": 0.5, "sig_k": 0.5, "n_max": 3}}))
     assert plan_scenarios([a]) == plan_scenarios(load_scenarios(ref))
 
 

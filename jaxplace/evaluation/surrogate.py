@@ -241,14 +241,14 @@ def nearest_candidates(we: EnvWorld, cand: Candidates, cells: np.ndarray) -> np.
 
 
 class StreamSet(NamedTuple):
-    """Streams of one split, stacked over its environments."""
+    """Streams of one split, stacked over its lanes (``E`` = environments x lanes)."""
 
-    data: EnvData  # [E, ...]
+    data: EnvData  # [E, ...]: each lane's environment
     stream: Stream  # [E, S, ...]
     num_trajectories: int
-    calls: np.ndarray  # calls per trajectory (host)
-    env_index: tuple[int, ...]  # the world's environment of each stream
-    embedding: tuple[EmbeddingInfo, ...]
+    calls: np.ndarray  # calls per trajectory, in trajectory order of the streams (host)
+    env_index: tuple[int, ...]  # the world's environment of each lane
+    embedding: tuple[EmbeddingInfo, ...]  # per environment
 
 
 def build_streams(
@@ -262,20 +262,22 @@ def build_streams(
     num_candidates: int,
     dims: int = 8,
     chunk: int = 64,
+    lanes: int = 1,
 ) -> StreamSet:
-    """Every active update of the ``trajectories`` of environments ``envs``, one stream
-    per environment (the person simulated once, as the closed loop does with ``seed``'s
-    heading noise)."""
+    """Every active update of the ``trajectories`` of environments ``envs`` (the person
+    simulated once, as the closed loop does with ``seed``'s heading noise), in
+    ``lanes`` streams per environment: each lane holds whole trajectories end to end
+    (balanced by length), so the soft robot runs the lanes in parallel and each one
+    in sequence. One lane is the least padding (CPUs); accelerators want many."""
     static = fitted_static(protocol, world, trajectories)
     sim = protocol.sim.as_arrays()
     n = int(np.asarray(trajectories.env).shape[0])
     keys = trajectory_keys(seed, n)
     n_max = static.n_max
-    datas, infos, parts, calls = [], [], [], []
+    infos, parts, calls, lane_data, lane_env = [], [], [], [], []
     offset = 0
     for e in envs:
         data, info = env_data(world, e, model, num_candidates=num_candidates, dims=dims)
-        datas.append(data)
         infos.append(info)
         idx = np.flatnonzero(np.asarray(trajectories.env) == e)
         we = env_world(world, e)
@@ -296,9 +298,19 @@ def build_streams(
                 entries.append(ent)
                 obs_parts.append(jax.tree_util.tree_map(lambda x, u=ent["u_n"]: x[:u], one.obs))
         keys_ = ("active", "start", "start_cand", "assist_cand", "call_cand", "next_obj", "traj")
-        cat = {k: np.concatenate([en[k] for en in entries]) for k in keys_}
-        cat["obs"] = jax.tree_util.tree_map(lambda *xs: np.concatenate(xs), *obs_parts)
-        parts.append(cat)
+        load = np.zeros(max(1, min(int(lanes), len(entries))))
+        members = [[] for _ in load]
+        for j in np.argsort([-en["u_n"] for en in entries], kind="stable"):  # longest first, to the lightest lane
+            lane = int(np.argmin(load))
+            members[lane].append(int(j))
+            load[lane] += entries[j]["u_n"]
+        for mem in members:
+            mem.sort()
+            cat = {k: np.concatenate([entries[j][k] for j in mem]) for k in keys_}
+            cat["obs"] = jax.tree_util.tree_map(lambda *xs: np.concatenate(xs), *[obs_parts[j] for j in mem])
+            parts.append(cat)
+            lane_data.append(data)
+            lane_env.append(int(e))
     s_max = max(len(p["active"]) for p in parts)
 
     def pad(x, fill):
@@ -327,11 +339,11 @@ def build_streams(
         )
     stack = lambda *xs: jnp.stack([jnp.asarray(x) for x in xs])  # noqa: E731
     return StreamSet(
-        jax.tree_util.tree_map(stack, *datas),
+        jax.tree_util.tree_map(stack, *lane_data),
         jax.tree_util.tree_map(stack, *streams),
         offset,
         np.asarray(calls, np.int32),
-        tuple(int(e) for e in envs),
+        tuple(lane_env),
         tuple(infos),
     )
 

@@ -280,10 +280,9 @@ DEFAULT_TRAJECTORIES = 96  # over the tuning environments (training and validati
 DEFAULT_TEST_TRAJECTORIES = 128  # on the held-out homes
 DEFAULT_STEPS = 100
 #: Homes generated for tuning when no ``--envs`` are given: ``envs.generator`` with
-#: seed ``GENERATOR_SEED + seed`` (the built-in homes are seed 0), the last
-#: ``GENERATED_VALIDATION`` of them for validation.
+#: seed ``GENERATOR_SEED + seed`` (the built-in homes are seed 0). The last third of
+#: the tuning homes (at least one) validate.
 GENERATED_HOMES = 6
-GENERATED_VALIDATION = 2
 GENERATOR_SEED = 1000
 #: Share of the real home's first-week days used for training (the rest validate).
 TRAIN_DAYS = 5 / 7
@@ -298,12 +297,14 @@ class TuneConfig(NamedTuple):
     envs: object = None  # tuning environments: an --envs spec or a list; None: generated homes
     test_envs: object = None  # held-out homes; None: the built-in homes not tuned on
     trajectories: int | str = DEFAULT_TRAJECTORIES  # count, "real", or a recorded-trajectory file
+    homes: int = GENERATED_HOMES  # homes generated for tuning when envs is None
     test_trajectories: int = DEFAULT_TEST_TRAJECTORIES
     seed: int = 0
     fit: FitSettings = FitSettings(steps=DEFAULT_STEPS, patience=5)
     temps: Temperatures = Temperatures()
     surrogate: AssistanceSettings = AssistanceSettings()
     dims: int = 8  # embedding dimensions of the soft robot
+    lanes: int | None = None  # streams per environment (surrogate.build_streams); None: 1 on CPUs, 16 else
     approaches: tuple = APPROACHES  # compared on the held-out data
     chunk: int = 128
 
@@ -333,7 +334,7 @@ def subset(trajectories, index) -> object:
     return trajectories._replace(**{f: np.asarray(getattr(trajectories, f))[index] for f in fields})
 
 
-def generated_homes(seed: int) -> list:
+def generated_homes(seed: int, homes: int = GENERATED_HOMES) -> list:
     """The homes tuned on by default, ``[(environment, label)]``: generated with
     ``GENERATOR_SEED + seed``, named ``tune<seed>_<i>`` (never the built-in homes,
     which are the generator's seed 0)."""
@@ -343,10 +344,9 @@ def generated_homes(seed: int) -> list:
 
     s = GENERATOR_SEED + int(seed)
     per = TOTAL_OBJECTS / NUM_HOMES
-    homes = generate_homes(s, GENERATED_HOMES, int(round(per * GENERATED_HOMES)))
+    made = generate_homes(s, homes, max(int(round(per * homes)), 13 * homes))
     return [
-        (replace(h, name=f"tune{s}_{i}"), f"<generated: envs.generator seed {s}, home {i}>")
-        for i, h in enumerate(homes)
+        (replace(h, name=f"tune{s}_{i}"), f"<generated: envs.generator seed {s}, home {i}>") for i, h in enumerate(made)
     ]
 
 
@@ -361,13 +361,12 @@ def recorded_trajectory_file(path: str, envs: list):
     )
 
 
-def env_splits(su, spec) -> tuple[Split, Split]:
-    """Training and validation by environment of a ``pipeline.Setup``: the last
-    ``GENERATED_VALIDATION`` homes validate (given homes, ``spec`` not None: the last
-    third, at least one)."""
+def env_splits(su) -> tuple[Split, Split]:
+    """Training and validation by environment of a ``pipeline.Setup``: the last third
+    of the environments (at least one) validate, the others train."""
     names = [e.name for e in su.envs]
     n = len(names)
-    n_val = GENERATED_VALIDATION if spec is None else max(1, n // 3)
+    n_val = max(1, n // 3)
     val_env = list(range(n - n_val, n))
     train_env = list(range(n - n_val))
     env = np.asarray(su.trajectories.env)
@@ -442,7 +441,14 @@ def _check_config(config: TuneConfig):
             raise InputError("--trajectories real is tested on the same home's second week", field="--test-envs")
         envs, labels = inputs.environments("mitlab1" if config.envs is None else config.envs)
         return list(zip(envs, labels)), None
-    env_list = generated_homes(config.seed) if config.envs is None else list(zip(*inputs.environments(config.envs)))
+    if config.envs is None:
+        if config.homes < 2:
+            raise InputError(
+                f"{config.homes} home: tuning needs at least 2 (one split would be empty)", field="--homes"
+            )
+        env_list = generated_homes(config.seed, config.homes)
+    else:
+        env_list = list(zip(*inputs.environments(config.envs)))
     if isinstance(spec, str):
         recorded_trajectory_file(spec, [e for e, _ in env_list])
     if len(env_list) < 2:
@@ -501,7 +507,7 @@ def tune(
     say("setting up the tuning environments")
     su = pipeline.setup(env_list, "real" if real else int(config.trajectories), seed)
     protocol = su.protocol
-    train, val = week_splits(su, seed) if real else env_splits(su, config.envs)
+    train, val = week_splits(su, seed) if real else env_splits(su)
     if real:
         su_test = su
     else:
@@ -513,9 +519,18 @@ def tune(
     t1 = time.perf_counter()
     say("simulating the person along every trajectory")
     n_cand = candidate_count(su.world, su.model, range(len(su.envs)))
+    lanes = config.lanes or (1 if jax.default_backend() == "cpu" else 16)
     ss = {
         sp.name: build_streams(
-            protocol, su.world, su.model, sp.trajectories, seed, sp.env_index, num_candidates=n_cand, dims=config.dims
+            protocol,
+            su.world,
+            su.model,
+            sp.trajectories,
+            seed,
+            sp.env_index,
+            num_candidates=n_cand,
+            dims=config.dims,
+            lanes=lanes,
         )
         for sp in (train, val)
     }
@@ -623,6 +638,7 @@ def tune(
         "surrogate_settings": config.surrogate._asdict(),
         "embedding": {n: [e._asdict() for e in v.embedding] for n, v in ss.items()},
         "candidates_padded": n_cand,
+        "lanes": lanes,
         "settings": protocol.to_dict(),
         "objectives": objectives,
         "exact": {"validation": exact_val, "test": {"approaches": list(names), "summary": summary}},

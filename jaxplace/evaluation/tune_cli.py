@@ -24,7 +24,13 @@ import os
 import sys
 
 from jaxplace.evaluation.cli import positive_int, seed
-from jaxplace.evaluation.tune import DEFAULT_STEPS, DEFAULT_TEST_TRAJECTORIES, DEFAULT_TRAJECTORIES, OBJECTIVES
+from jaxplace.evaluation.tune import (
+    DEFAULT_STEPS,
+    DEFAULT_TEST_TRAJECTORIES,
+    DEFAULT_TRAJECTORIES,
+    GENERATED_HOMES,
+    OBJECTIVES,
+)
 
 PROG = "jaxplace"
 EXIT_USAGE = 2
@@ -74,9 +80,16 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
         "--envs",
         default=None,
         metavar="DIR|NAMES",
-        help="environments to tune on, split by environment into training and validation (a folder of "
-        "environment files, or comma-separated names or files); default: 6 homes generated for tuning "
-        "(envs.generator, never the built-in ones), 4 for training and 2 for validation",
+        help="environments to tune on, split by environment into training and validation (the last third, at "
+        "least one, validates; a folder of environment files, or comma-separated names or files); default: "
+        "--homes homes generated for tuning (envs.generator, never the built-in ones)",
+    )
+    p.add_argument(
+        "--homes",
+        type=positive_int,
+        default=GENERATED_HOMES,
+        metavar="N",
+        help=f"homes generated for tuning when no --envs are given (default {GENERATED_HOMES})",
     )
     p.add_argument(
         "--test-envs",
@@ -137,6 +150,7 @@ def config_of(args):
         envs=args.envs,
         test_envs=args.test_envs,
         trajectories=args.trajectories,
+        homes=args.homes,
         test_trajectories=args.test_trajectories,
         seed=args.seed,
         fit=base.fit._replace(steps=args.steps, learning_rate=args.learning_rate),

@@ -12,7 +12,10 @@ A scenario is the environment format of ``jaxplace.environment`` (``resolution``
     "params": {"eps_a": 0.1, "lookahead": 0.0, "n_max": 3}      # any Params or
                                                                 # FieldConfig field
 
-A file holds one scenario object or ``{"scenarios": [...]}``. Every bad input raises
+A file holds one scenario object or ``{"scenarios": [...]}``. A parameters file
+(``load_params_file``: a JSON object with the keys of ``params``, such as ``jaxplace
+tune``'s ``params.json``) sets what every scenario starts from; a scenario's own
+``params`` win over it. Every bad input raises
 ``InputError`` naming the file, the scenario index and the field. A person or robot
 cell on a blocked cell is not an input error: it is snapped (SPEC 5) and may make
 the scenario invalid, which ``plan_scenarios`` reports with a reason.
