@@ -133,3 +133,109 @@ def test_process_slices_cover_every_item_once():
             assert covered == list(range(n))
             sizes = [p.stop - p.start for p in parts]
             assert max(sizes) - min(sizes) <= 1
+
+
+def plan(scenarios: Path, out: Path, *flags) -> subprocess.CompletedProcess:
+    cmd = [sys.executable, "-m", "jaxplace.cli", "plan", str(scenarios), "--out", str(out), *flags]
+    return subprocess.run(cmd, env=env(), capture_output=True, text=True, timeout=600)
+
+
+def test_sharded_plans_equal_one_device(tmp_path):
+    """7 scenarios on 3 distinct maps over 3 devices (neither batch divides: padded,
+    unpadded), against one device: the same results, in input order."""
+    rows = ["#########", "#.......#", "#.##.##.#", "#.......#", "#########"]
+    maps = [rows, rows[:2] + ["#..#....#"] + rows[3:], [r.replace("##.##", "#...#") for r in rows]]
+    objects = [{"class": "bed", "cell": [1, 1]}, {"class": "cup", "cell": [3, 7]}, {"class": "table", "cell": [1, 7]}]
+    scenarios = [
+        {
+            "resolution": 0.25,
+            "map": maps[i % 3],
+            "objects": objects,
+            "human": {
+                "cell": [1 + 2 * (i % 2), 2 + i % 5],
+                "theta": 0.4 * i - 1.0,
+                "speed": 0.1 * i,
+                "last_object": i % 3,
+            },
+            "params": {"n_max": 3},
+        }
+        for i in range(7)
+    ]
+    f = tmp_path / "scenarios.json"
+    f.write_text(json.dumps({"scenarios": scenarios}))
+    one, three = tmp_path / "one.json", tmp_path / "three.json"
+    for out, n in ((one, "1"), (three, "3")):
+        r = plan(f, out, "--devices", n)
+        assert r.returncode == 0, r.stderr
+    a, b = json.loads(one.read_text()), json.loads(three.read_text())
+    assert len(a["devices"]) == 1 and len(b["devices"]) == 3
+    assert a["results"] == b["results"]
+    assert [r["valid"] for r in a["results"]] == [True] * 7
+    r = plan(f, tmp_path / "five.json", "--devices", "5")
+    assert r.returncode == 2 and "--devices" in r.stderr and not (tmp_path / "five.json").exists()
+
+
+TUNE_SCRIPT = r"""
+import json, sys
+from dataclasses import replace
+import jax, numpy as np
+from test_sim import PROTO, WAYPOINTS, corridor_env, flat_env, make_traj
+from jaxplace import devices
+from jaxplace.evaluation import surrogate, tune
+from jaxplace.planner import default_model
+from jaxplace.sim.world import build_world
+
+envs = [replace(e, waypoints=wp) for e, wp in zip([corridor_env(), flat_env()], WAYPOINTS)]
+world, _ = build_world(envs)
+traj = make_traj([
+    (0, [0, 2, 1, 3], [2.0, 3.3, 1.7, 2.55], [0.0, 0.8, 1.3, 1.1], None, (1, 21)),
+    (0, [4, 1, 0, 3, 1], [1.5, 2.0, 2.0, 1.0, 3.0], [0.0, 1.0, 0.9, 1.2, 0.7], None, (1, 3)),
+    (1, [0, 2, 3, 1], [2.0, 1.0, 2.5, 1.0], [0.0, 1.0, 0.7, 1.3], [-1, 0, -1, 1], (3, 3)),
+    (1, [3, 1, 2, 0, 2], [1.0, 2.0, 1.2, 1.0, 2.0], [0.0, 0.9, 1.1, 1.0, 0.8], None, (6, 8)),
+])
+model = default_model()
+n_cand = surrogate.candidate_count(world, model, [0, 1])
+n = int(sys.argv[1])
+mesh = devices.local_mesh(n)
+ss = surrogate.build_streams(PROTO, world, model, traj, 0, [0, 1], num_candidates=n_cand, dims=4, lanes=1,
+                             lane_multiple=n)
+inp = surrogate.inputs_of(ss, model)
+if n > 1:
+    inp = inp._replace(data=devices.shard(inp.data, mesh), stream=devices.shard(inp.stream, mesh))
+kind, n_max = "assistance", PROTO.static.n_max
+loss = lambda z, i: surrogate.objective(tune.decode(z), i, kind=kind, n_max=n_max).loss
+z0 = tune.encode({**tune.default_values(0.25), "eps_d": 0.8})
+value, grad = jax.jit(jax.value_and_grad(loss))(z0, inp)
+res = tune.fit(loss, inp, inp, z0, tune.FitSettings(steps=3, eval_every=1, patience=5))
+print(json.dumps({
+    "lanes": len(ss.env_index),
+    "sharding": str(inp.stream.active.sharding),
+    "loss": float(value),
+    "grad": {k: float(v) for k, v in grad.items()},
+    "train": [float(x) for x in res.history.train],
+    "best": tune.host_values(tune.decode(res.best)),
+}))
+"""
+
+
+def test_sharded_tuning_equals_one_device():
+    """Data-parallel gradients: the lanes sharded over 3 devices (2 lanes padded with an
+    empty one) give the one-device loss, gradient and 3 Adam steps, to float32
+    rounding (the sums over lanes are reduced across devices in another order)."""
+    tests = str(Path(__file__).resolve().parent)
+    out = {}
+    for n in (1, 3):
+        environ = env(PYTHONPATH=os.pathsep.join((str(ROOT), tests)))
+        r = subprocess.run(
+            [sys.executable, "-c", TUNE_SCRIPT, str(n)], env=environ, capture_output=True, text=True, timeout=600
+        )
+        assert r.returncode == 0, r.stderr
+        out[n] = json.loads(r.stdout.strip().splitlines()[-1])
+    one, three = out[1], out[3]
+    assert one["lanes"] == 2 and three["lanes"] == 3
+    assert one["loss"] == pytest.approx(three["loss"], rel=1e-6)
+    for k, g in one["grad"].items():
+        assert three["grad"][k] == pytest.approx(g, rel=1e-4, abs=1e-7), k
+    np.testing.assert_allclose(three["train"], one["train"], rtol=1e-5)
+    for k, v in one["best"].items():
+        assert three["best"][k] == pytest.approx(v, rel=1e-4), k

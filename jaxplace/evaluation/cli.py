@@ -14,6 +14,9 @@ week (``--trajectories real``). ``--train FILE`` gives the sequences ``I`` and t
 Q-learning baseline learn from, ``--interaction FILE`` a 17x17 ``I`` instead
 (``evaluation.inputs.data``).
 
+``--params FILE`` sets the planner's parameters from a parameters file (the keys of
+a scenario's ``params``, such as ``jaxplace tune``'s ``params.json``); ``--set`` wins.
+
 Bad input (an environment file with no free cell, objects unreachable from each
 other, an unknown class, too few objects for a trajectory of two, a nonsense flag
 value, an ``--out`` that cannot be written) prints one line naming the file and
@@ -134,6 +137,12 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
         "jaxplace.sim.settings.SETTINGS (simulation, sampling and planner settings)",
     )
     p.add_argument(
+        "--params",
+        default=None,
+        metavar="FILE",
+        help="planner parameters (keys of a scenario's 'params', e.g. jaxplace tune's params.json); --set wins over it",
+    )
+    p.add_argument(
         "--chunk", type=chunk, default=128, help=f"trajectories per compiled batch (default 128, at most {MAX_CHUNK})"
     )
     p.add_argument(
@@ -162,7 +171,8 @@ def run(args) -> int:
 
     try:
         approaches = inputs.approaches(args.approaches)
-        values = inputs.overrides(args.set)
+        from_file = {} if args.params is None else inputs.params_file(args.params)
+        values = {**from_file, **inputs.overrides(args.set)}
         check_output_dir(args.out, OUTPUT_FILES)
         inputs.check_work(args.trajectories, approaches)
         procs = devices.initialize_from_env()
@@ -189,6 +199,8 @@ def run(args) -> int:
                 devices=mesh.size,
                 **kw,
             )
+        if args.params is not None:
+            ev.record["params_file"] = {"path": args.params, "values": from_file}
         files = output_files(ev)
         write_folder(args.out, files)
     except InputError as e:

@@ -12,7 +12,10 @@ A scenario is the environment format of ``jaxplace.environment`` (``resolution``
     "params": {"eps_a": 0.1, "lookahead": 0.0, "n_max": 3}      # any Params or
                                                                 # FieldConfig field
 
-A file holds one scenario object or ``{"scenarios": [...]}``. Every bad input raises
+A file holds one scenario object or ``{"scenarios": [...]}``. A parameters file
+(``load_params_file``: a JSON object with the keys of ``params``, such as ``jaxplace
+tune``'s ``params.json``) sets what every scenario starts from; a scenario's own
+``params`` win over it. Every bad input raises
 ``InputError`` naming the file, the scenario index and the field, before anything is
 computed. Each number has a range (``params.RANGES``; ``lookahead`` and
 ``snap_radius`` at most the map's diagonal, ``n_max`` at most ``params.MAX_N_MAX``,
@@ -37,6 +40,7 @@ from pathlib import Path
 import jax
 import numpy as np
 
+from jaxplace.devices import padded_size, shard
 from jaxplace.errors import InputError, Where
 from jaxplace.formats.environment import Environment, padded_arrays, parse_cell, parse_class, parse_environment
 from jaxplace.formats.jsonio import as_dict, check_keys, describe, number, read_json, require
@@ -64,6 +68,9 @@ HUMAN_KEYS = ("cell", "theta", "speed", "last_object", "last_class")
 ROBOT_KEYS = ("cell",)
 MODEL_KEYS = ("classes", "matrix")
 ROW_SUM_ATOL = 1e-4  # as interaction.check_interaction
+
+#: Keys of a scenario's ``params`` (and of a parameters file).
+PARAMS_KEYS = PARAM_NAMES + FIELD_NAMES + ("n_max",)
 
 #: Allowed range of each override: (lower bound, lower bound inclusive, upper bound).
 PARAM_BOUNDS: dict[str, tuple[float, bool, float | None]] = {k: (lo, not op, hi) for k, (lo, op, hi) in RANGES.items()}
@@ -159,21 +166,33 @@ def parse_help(obj, where: Where) -> np.ndarray:
     return h
 
 
-def parse_params(obj, where: Where) -> tuple[Params, FieldConfig, int]:
-    """Overrides of ``Params`` and ``FieldConfig`` fields, and ``n_max``."""
+def parse_params(obj, where: Where, base: dict | None = None) -> tuple[Params, FieldConfig, int]:
+    """Overrides of ``Params`` and ``FieldConfig`` fields, and ``n_max``, over
+    ``base`` (checked overrides, e.g. ``load_params_file``'s; the defaults if None)."""
     obj = as_dict(obj, where)
-    allowed = PARAM_NAMES + FIELD_NAMES + ("n_max",)
-    check_keys(obj, allowed, where)
+    check_keys(obj, PARAMS_KEYS, where)
+    values = dict(base or {})
+    for key, value in obj.items():
+        values[key] = _param_value(key, value, where.at(key))
+    return params_from(values)
+
+
+def _param_value(key: str, value, where: Where):
+    if key == "n_max":
+        return number(value, where, integer=True, low=1, high=MAX_N_MAX)
+    if key == "eps_d" and value is None:
+        return None
+    return _bounded(value, where, *PARAM_BOUNDS[key])
+
+
+def params_from(values: dict) -> tuple[Params, FieldConfig, int]:
+    """``Params``, ``FieldConfig`` and ``n_max`` from checked ``{key: value}`` overrides."""
     p, c = Params()._asdict(), FieldConfig()._asdict()
     n_max = N_MAX
-    for key, value in obj.items():
-        wk = where.at(key)
+    for key, v in values.items():
         if key == "n_max":
-            n_max = number(value, wk, integer=True, low=1, high=MAX_N_MAX)
-        elif key == "eps_d" and value is None:
-            c[key] = None
+            n_max = int(v)
         else:
-            v = _bounded(value, wk, *PARAM_BOUNDS[key])
             (p if key in PARAM_NAMES else c)[key] = v
     return Params(**p), FieldConfig(**c), n_max
 
@@ -190,8 +209,21 @@ def _check_map_lengths(params: dict, config: FieldConfig, env: Environment, wher
             )
 
 
-def parse_scenario(obj, where: Where, base_dir: Path | None = None, *, allow_outside: bool = False) -> Scenario:
+def load_params_file(path) -> dict:
+    """A parameters file (``jaxplace tune``'s ``params.json``, for ``--params``): a JSON
+    object with keys of a scenario's ``params``, each value checked. Returns the
+    overrides ``{key: value}``; ``InputError`` naming the file and the key otherwise."""
+    where = Where(file=str(path))
+    obj = as_dict(read_json(Path(path)), where)
+    check_keys(obj, PARAMS_KEYS, where)
+    return {key: _param_value(key, value, where.at(key)) for key, value in obj.items()}
+
+
+def parse_scenario(
+    obj, where: Where, base_dir: Path | None = None, params: dict | None = None, *, allow_outside: bool = False
+) -> Scenario:
     """One scenario from its JSON object (see module doc). Raises ``InputError``.
+    ``params``: checked overrides under the scenario's own ``params`` (which win);
     ``allow_outside``: read a ``map_file`` outside the file's folder."""
     obj = as_dict(obj, where)
     env = parse_environment(
@@ -231,9 +263,9 @@ def parse_scenario(obj, where: Where, base_dir: Path | None = None, *, allow_out
     if obj.get("interaction_model") is not None:
         interaction = parse_interaction_model(obj["interaction_model"], where.at("interaction_model"))
     help_ = parse_help(obj["help"], where.at("help")) if obj.get("help") is not None else default_help()
-    params, config, n_max = Params(), FieldConfig(), N_MAX
+    params_, config, n_max = params_from(params or {})
     if obj.get("params") is not None:
-        params, config, n_max = parse_params(obj["params"], where.at("params"))
+        params_, config, n_max = parse_params(obj["params"], where.at("params"), params)
         _check_map_lengths(obj["params"], config, env, where.at("params"))
     return Scenario(
         env=env,
@@ -245,7 +277,7 @@ def parse_scenario(obj, where: Where, base_dir: Path | None = None, *, allow_out
         robot_cell=robot_cell,
         interaction=interaction,
         help=help_,
-        params=params,
+        params=params_,
         config=config,
         n_max=n_max,
         file=where.file,
@@ -254,9 +286,15 @@ def parse_scenario(obj, where: Where, base_dir: Path | None = None, *, allow_out
 
 
 def parse_scenarios(
-    obj, file: str | None = None, base_dir: Path | None = None, *, allow_outside: bool = False
+    obj,
+    file: str | None = None,
+    base_dir: Path | None = None,
+    params: dict | None = None,
+    *,
+    allow_outside: bool = False,
 ) -> list[Scenario]:
-    """A file's JSON: one scenario object, or ``{"scenarios": [...]}``."""
+    """A file's JSON: one scenario object, or ``{"scenarios": [...]}`` (``params``,
+    ``allow_outside``: as ``parse_scenario``)."""
     top = Where(file=file)
     if not isinstance(obj, dict):
         raise top.error('must be a scenario object or {"scenarios": [...]}')
@@ -268,16 +306,17 @@ def parse_scenarios(
     else:
         items = [obj]
     return [
-        parse_scenario(s, Where(file=file, scenario=i), base_dir, allow_outside=allow_outside)
+        parse_scenario(s, Where(file=file, scenario=i), base_dir, params, allow_outside=allow_outside)
         for i, s in enumerate(items)
     ]
 
 
-def load_scenarios(path, *, allow_outside: bool = False) -> list[Scenario]:
+def load_scenarios(path, params: dict | None = None, *, allow_outside: bool = False) -> list[Scenario]:
     """Parse a scenario file; ``map_file`` paths are relative to it and must stay in
-    its folder unless ``allow_outside``."""
+    its folder unless ``allow_outside``. ``params``: overrides every scenario starts
+    from (``load_params_file``; a scenario's own ``params`` win)."""
     path = Path(path)
-    return parse_scenarios(read_json(path), str(path), path.parent, allow_outside=allow_outside)
+    return parse_scenarios(read_json(path), str(path), path.parent, params, allow_outside=allow_outside)
 
 
 # --------------------------------------------------------------------------- batching
@@ -423,7 +462,7 @@ def _check_memory(scenarios: list[Scenario], shape: tuple[int, int, int], budget
         )
 
 
-def plan_scenarios(scenarios: list[Scenario], *, chunk_bytes: int = CHUNK_BYTES) -> list[dict]:
+def plan_scenarios(scenarios: list[Scenario], *, chunk_bytes: int = CHUNK_BYTES, mesh=None) -> list[dict]:
     """Plan every scenario; results in input order.
 
     Each result: ``valid``, ``belief`` (``n_max`` lists of the scenario's own ``K``
@@ -435,6 +474,10 @@ def plan_scenarios(scenarios: list[Scenario], *, chunk_bytes: int = CHUNK_BYTES)
     at most ``MAX_PLAN_CHUNK``, each chunk sized to take at most ``chunk_bytes``. So
     memory is flat in the number of scenarios that share a map. ``InputError`` for a
     map too large for the machine's memory and for a result that is not finite.
+
+    ``mesh`` (``devices.local_mesh``; None: one device): every batch, of scenes and of
+    scenarios, is padded to a multiple of its device count and sharded over it along
+    the batch axis (the fields a scenario needs are gathered by the compiled program).
     """
     if not scenarios:
         return []
@@ -449,19 +492,33 @@ def plan_scenarios(scenarios: list[Scenario], *, chunk_bytes: int = CHUNK_BYTES)
         prep_chunk = max(1, min(MAX_PREPARE_CHUNK, chunk_bytes // (PREPARE_FACTOR * per)))
         plan_chunk = max(1, min(MAX_PLAN_CHUNK, chunk_bytes // (PLAN_FACTOR * per)))
         for part in _chunks(members, prep_chunk):
-            _plan_part(scenarios, part, shape, prep_chunk if len(members) > prep_chunk else None, plan_chunk, results)
+            prep_size = prep_chunk if len(members) > prep_chunk else None
+            _plan_part(scenarios, part, shape, prep_size, plan_chunk, results, mesh)
     return results
 
 
-def _plan_part(scenarios, part: list[list[int]], shape, prep_size: int | None, plan_chunk: int, results) -> None:
+def _sized(n: int, mesh) -> int:
+    """A batch of ``n`` padded to a multiple of ``mesh``'s device count."""
+    return n if mesh is None else padded_size(n, mesh)
+
+
+def _placed(tree, mesh):
+    """``tree`` sharded over ``mesh`` along its leading axis (as is without a mesh)."""
+    return tree if mesh is None or mesh.size == 1 else shard(tree, mesh)
+
+
+def _plan_part(
+    scenarios, part: list[list[int]], shape, prep_size: int | None, plan_chunk: int, results, mesh=None
+) -> None:
     """Prepare the distinct scenes of ``part`` (one list of scenario indices each) and
     plan all their scenarios into ``results``."""
     h, w, k = shape
     firsts = [scenarios[m[0]] for m in part]
-    size = prep_size or batch_size(len(firsts))
+    size = _sized(prep_size or batch_size(len(firsts)), mesh)
     unique = _padded(firsts, size)
     scenes = Scene(*(np.stack(x) for x in zip(*(padded_arrays(s.env, (h, w), k) for s in unique))))
-    fields = prepare_batch(scenes, _stack_config(unique), **_static_bounds(firsts, (h, w)))
+    scenes, config = _placed((scenes, _stack_config(unique)), mesh)
+    fields = prepare_batch(scenes, config, **_static_bounds(firsts, (h, w)))
     which = {i: u for u, m in enumerate(part) for i in m}
     rows = sorted(which)
     by_n_max: dict[int, list[int]] = {}
@@ -470,21 +527,23 @@ def _plan_part(scenarios, part: list[list[int]], shape, prep_size: int | None, p
     for n_max, idx in by_n_max.items():
         many = len(idx) > plan_chunk
         for chunk in _chunks(idx, plan_chunk):
-            batch = _padded(chunk, plan_chunk if many else batch_size(len(chunk)))
+            batch = _padded(chunk, _sized(plan_chunk if many else batch_size(len(chunk)), mesh))
             group = [scenarios[i] for i in batch]
             arrays = [padded_arrays(s.env, (h, w), k) for s in group]
-            plans = jax.device_get(
-                _plan_indexed(
+            per_scenario = _placed(
+                (
                     _stack_params(group),
-                    scenes,
-                    fields,
                     np.stack([a[3] for a in arrays]),
                     np.stack([a[5] for a in arrays]),
                     _stack_model(group),
                     _stack_observation(group),
                     np.array([which[i] for i in batch], np.int32),
-                    n_max=n_max,
-                )
+                ),
+                mesh,
+            )
+            params, obj_class, obj_help, model, obs, index = per_scenario
+            plans = jax.device_get(
+                _plan_indexed(params, scenes, fields, obj_class, obj_help, model, obs, index, n_max=n_max)
             )
             for row, i in enumerate(chunk):
                 results[i] = _result(scenarios[i], plans, row)
@@ -530,11 +589,13 @@ __all__ = [
     "CHUNK_BYTES",
     "Scenario",
     "field_bytes",
+    "load_params_file",
     "load_scenarios",
     "parse_interaction_model",
     "parse_params",
     "parse_scenario",
     "parse_scenarios",
+    "params_from",
     "plan_file",
     "plan_scenarios",
     "prepare_batch",
