@@ -1,8 +1,9 @@
 """The ``jaxplace`` command line.
 
-``jaxplace plan FILE [--out OUT] [--allow-outside-maps]``: plan every scenario of a
-scenario file (see ``jaxplace.formats.scenario``) in batches; JSON ``{"results": [...]}``
-to OUT or stdout; ``map_file`` paths must stay inside FILE's folder unless
+``jaxplace plan FILE [--out OUT] [--params FILE] [--devices N] [--allow-outside-maps]``:
+plan every scenario of a scenario file (see ``jaxplace.formats.scenario``) in batches,
+sharded over the local devices; JSON ``{"results": [...], "devices": [...]}`` to OUT or
+stdout; ``map_file`` paths must stay inside FILE's folder unless
 ``--allow-outside-maps``. ``jaxplace demo [--out PNG]``: the built-in demo figure. ``jaxplace evaluate``:
 the closed-loop comparison of the paper's Table I (``jaxplace.evaluation``).
 ``jaxplace convert-log``: an object-use log as a trajectory file.
@@ -10,6 +11,7 @@ the closed-loop comparison of the paper's Table I (``jaxplace.evaluation``).
 and resumable (``jaxplace.evaluation.sweep``).
 ``jaxplace convert-plan``: a floor-plan image to an environment file
 (``jaxplace.convert_plan``).
+``jaxplace tune``: fit the planner's parameters by gradient (``evaluation.tune``).
 
 Bad input prints one line ``jaxplace: error: ...`` on stderr and exits with status
 2, without a traceback and without leaving an output file. The command prints
@@ -54,6 +56,8 @@ class _Version(argparse.Action):
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from jaxplace.evaluation.cli import positive_int
+
     parser = _Parser(prog=PROG, description="Human-aware placement of service robots (RO-MAN 2020), in JAX.")
     parser.add_argument("--version", action=_Version, help="print the version and exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
@@ -65,9 +69,23 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="read map_file paths outside the scenario file's folder (absolute, '..', symlinks)",
     )
+    p.add_argument(
+        "--params",
+        metavar="FILE",
+        help="planner parameters every scenario starts from (keys of a scenario's 'params', e.g. jaxplace "
+        "tune's params.json); a scenario's own 'params' win",
+    )
+    p.add_argument(
+        "--devices",
+        type=positive_int,
+        default=None,
+        metavar="N",
+        help="local devices to shard the scenarios over (default: all)",
+    )
     d = sub.add_parser("demo", help="plan on the built-in apartment and write a figure like the paper's Fig. 3")
     d.add_argument("--out", metavar="PNG", help="where to write the figure")
     from jaxplace.evaluation.cli import add_parser as add_evaluate
+    from jaxplace.evaluation.tune_cli import add_parser as add_tune
 
     add_evaluate(sub)  # it sets its own ``func``
     from jaxplace.evaluation.convert_log import add_parser as add_convert_log
@@ -79,6 +97,7 @@ def build_parser() -> argparse.ArgumentParser:
     from jaxplace.convert_plan import add_parser as add_convert_plan
 
     add_convert_plan(sub)  # it sets its own ``func``
+    add_tune(sub, _loss_png)
     return parser
 
 
@@ -87,6 +106,13 @@ def _sweep_figures(table, out):
     from jaxplace.plots.sweep import plot_sweep
 
     return plot_sweep(table, out)
+
+
+def _loss_png(history, best_step) -> bytes:
+    """``jaxplace tune``'s loss.png (matplotlib is imported only here, when asked)."""
+    from jaxplace.plots.tuning import loss_png
+
+    return loss_png(history, best_step)
 
 
 def _quiet_jax() -> None:
@@ -115,24 +141,34 @@ def _has_accelerator_plugin() -> bool:
     return bool(entry_points(group="jax_plugins"))
 
 
-def format_results(results: list[dict]) -> str:
-    """``{"results": [...]}`` with one scenario per line (strict JSON: no NaN)."""
+def format_results(results: list[dict], devices: list[str] | None = None) -> str:
+    """``{"results": [...], "devices": [...]}`` with one scenario per line (strict JSON:
+    no NaN); ``devices``: the devices the plans ran on (left out if None)."""
+    tail = "" if devices is None else ',\n "devices": ' + json.dumps(devices)
     if not results:
-        return '{"results": []}\n'
+        return '{"results": []' + tail + "}\n"
     lines = ",\n".join("  " + json.dumps(r, allow_nan=False) for r in results)
-    return '{"results": [\n' + lines + "\n]}\n"
+    return '{"results": [\n' + lines + "\n]" + tail + "}\n"
 
 
 def cmd_plan(args) -> int:
     from jaxplace.errors import InputError
     from jaxplace.formats.files import check_output_file, write_file
-    from jaxplace.formats.scenario import load_scenarios, plan_scenarios
+    from jaxplace.formats.scenario import load_params_file, load_scenarios, plan_scenarios
 
     try:
         if args.out is not None:
             check_output_file(args.out)
-        results = plan_scenarios(load_scenarios(args.file, allow_outside=args.allow_outside_maps))
-        text = format_results(results)
+        from jaxplace import devices
+
+        try:
+            mesh = devices.local_mesh(args.devices)
+        except ValueError as e:
+            raise InputError(str(e), field="--devices") from None
+        params = None if args.params is None else load_params_file(args.params)
+        scenarios = load_scenarios(args.file, params, allow_outside=args.allow_outside_maps)
+        results = plan_scenarios(scenarios, mesh=mesh)
+        text = format_results(results, devices.describe(mesh))
         if args.out is not None:
             write_file(args.out, text)
     except InputError as e:

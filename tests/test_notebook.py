@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 import nbformat
+import pytest
 from nbclient import NotebookClient
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -95,10 +96,12 @@ def test_reproduce_notebook_executes(tmp_path, monkeypatch):
 
 
 SWEEPS = ROOT / "notebooks" / "04_sweeps.ipynb"
+TUNING = ROOT / "notebooks" / "03_tuning.ipynb"
 
 
-def test_sweeps_notebook_is_saved_without_outputs():
-    nb = nbformat.read(SWEEPS, as_version=4)
+@pytest.mark.parametrize("path", [SWEEPS, TUNING], ids=["sweeps", "tuning"])
+def test_later_notebooks_are_saved_without_outputs(path):
+    nb = nbformat.read(path, as_version=4)
     code = [c for c in nb.cells if c.cell_type == "code"]
     assert code and all(not c.outputs and c.execution_count is None for c in code)
 
@@ -127,3 +130,22 @@ def test_sweeps_notebook_executes(tmp_path, monkeypatch):
     else:
         assert "skipped: no 'mjx' dynamics backend" in text and len(images) == len(METRICS)
     assert len((tmp_path / "sweep_kinematic" / "results.csv").read_text().splitlines()) == 1 + 6 * 3
+
+
+def test_tuning_notebook_executes(tmp_path, monkeypatch):
+    """A tiny tuning run end to end: loss curves, the tuned parameters, the exact Table I."""
+    name, jupyter_path = _kernel_spec(tmp_path)
+    monkeypatch.setenv("JUPYTER_PATH", str(jupyter_path))
+    nb = nbformat.read(TUNING, as_version=4)
+    client = NotebookClient(
+        nb, kernel_name=name, timeout=600, allow_errors=False, resources={"metadata": {"path": str(tmp_path)}}
+    )
+    client.execute()
+    outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs]
+    assert not [o for o in outputs if o.output_type == "error"]
+    markdown = "".join(o.get("data", {}).get("text/markdown", "") for o in outputs if o.output_type == "display_data")
+    assert "Paired t-tests" in markdown and "tuned" in markdown and "`sig_k`" in markdown
+    images = [o for o in outputs if o.output_type == "display_data" and "image/png" in o.get("data", {})]
+    assert images, "expected the loss curves"
+    text = "".join(o.get("text", "") for o in outputs if o.output_type == "stream")
+    assert "surrogate" in text and "exact" in text and '"eps_d"' in text

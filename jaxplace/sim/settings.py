@@ -211,6 +211,7 @@ SETTINGS: dict[str, Setting] = {
     "alpha_t": _p("planner", "alpha_t", "exponent of the time term"),
     "away_angle": _p("planner", "away_angle", "rad, 'moving away' threshold"),
     "min_speed": _p("planner", "min_speed", "m/s, speed floor of the observation"),
+    "sig_k": _p("planner", "sig_k", "significance threshold of w(n): bel > mean + sig_k * std"),
     "f_update": _p("planner", "f_update", "Hz, planner update rate (also sets the loop's steps per update)", 100.0),
     # fields (dynamic, baked into the world; also at most the smallest map's diagonal)
     "lookahead": _p("fields", "lookahead", "m, theta_opt lookahead", 100.0),
