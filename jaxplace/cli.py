@@ -82,6 +82,9 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="N",
         help="local devices to shard the scenarios over (default: all)",
     )
+    p.add_argument(
+        "--quiet", action="store_true", help="no progress bar (shown when the scenarios are planned in chunks)"
+    )
     d = sub.add_parser("demo", help="plan on the built-in apartment and write a figure like the paper's Fig. 3")
     d.add_argument("--out", metavar="PNG", help="where to write the figure")
     from jaxplace.evaluation.cli import add_parser as add_evaluate
@@ -167,7 +170,22 @@ def cmd_plan(args) -> int:
             raise InputError(str(e), field="--devices") from None
         params = None if args.params is None else load_params_file(args.params)
         scenarios = load_scenarios(args.file, params, allow_outside=args.allow_outside_maps)
-        results = plan_scenarios(scenarios, mesh=mesh)
+        bars = []
+
+        def progress(done: int, total: int) -> None:
+            """A bar once the work turns out to be chunked (a first chunk done, more to come)."""
+            if not bars and done < total and not args.quiet:
+                from tqdm import tqdm
+
+                bars.append(tqdm(total=total, desc="planning", unit="scenario", file=sys.stderr))
+            if bars:
+                bars[0].update(done - bars[0].n)
+
+        try:
+            results = plan_scenarios(scenarios, mesh=mesh, progress=progress)
+        finally:
+            for b in bars:
+                b.close()
         text = format_results(results, devices.describe(mesh))
         if args.out is not None:
             write_file(args.out, text)

@@ -256,7 +256,11 @@ def test_plan_computes_fields_once_per_map_and_chunks(monkeypatch):
 
     monkeypatch.setattr(scenario_mod, "prepare_batch", counting)
     per = scenario_mod.field_bytes(8, 16, 4)
-    chunked = scenario_mod.plan_scenarios(parsed, chunk_bytes=8 * scenario_mod.PLAN_FACTOR * per)  # chunks of 8
+    seen = []
+    chunked = scenario_mod.plan_scenarios(
+        parsed, chunk_bytes=8 * scenario_mod.PLAN_FACTOR * per, progress=lambda done, total: seen.append((done, total))
+    )  # chunks of 8
+    assert seen == [(8, 20), (16, 20), (20, 20)]  # the progress bar's steps
     assert calls == [1]  # one distinct map, object cells and field settings: one scene prepared
     alone = [scenario_mod.plan_scenarios([s])[0] for s in parsed[:5]]
     for a, b in zip(chunked, alone):
@@ -266,7 +270,7 @@ def test_plan_computes_fields_once_per_map_and_chunks(monkeypatch):
 
 
 def test_plan_refuses_a_map_too_large_for_memory(monkeypatch):
-    monkeypatch.setattr(scenario_mod, "available_bytes", lambda: 10_000)
+    monkeypatch.setattr(scenario_mod, "device_free_bytes", lambda device=None: 10_000)
     parsed = scenario_mod.parse_scenarios(GOOD, file="s.json")
     with pytest.raises(InputError, match="needs about .* of memory") as e:
         scenario_mod.plan_scenarios(parsed)
@@ -290,3 +294,11 @@ def test_a_result_that_is_not_finite_is_an_error_not_a_traceback():
     with pytest.raises(InputError, match="not finite") as e:
         scenario_mod._result(s, bad, 0)
     assert e.value.file == "s.json" and e.value.scenario == 0
+
+
+def test_plan_chunks_are_sized_from_the_free_memory_of_the_device(monkeypatch):
+    """A quarter of what the device has free, at most ``CHUNK_BYTES``, per device."""
+    monkeypatch.setattr(scenario_mod, "device_free_bytes", lambda device=None: 400 * 1024**2)
+    assert scenario_mod.chunk_budget() == 100 * 1024**2
+    monkeypatch.setattr(scenario_mod, "device_free_bytes", lambda device=None: 64 * 1024**3)
+    assert scenario_mod.chunk_budget() == scenario_mod.CHUNK_BYTES

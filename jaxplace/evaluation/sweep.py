@@ -912,7 +912,7 @@ def add_parser(subparsers, figures: Callable[[Table, Path], list] | None = None)
         type=_positive_int,
         default=DEFAULT_CHUNK,
         help=f"(combination, trajectory) pairs per compiled call (default {DEFAULT_CHUNK}); lower it to use less "
-        "memory; resume with the same value to get bit-identical rows",
+        "memory (the rows are the same for any value: metrics are finished on the host)",
     )
     p.add_argument(
         "--devices",

@@ -26,6 +26,22 @@ def available_bytes() -> int | None:
         return None
 
 
+def device_free_bytes(device=None) -> int | None:
+    """Memory free on ``device`` (default: JAX's first device): its allocator's limit
+    less what is in use where the device reports it (GPUs), else the host's
+    ``available_bytes`` (CPUs, whose arrays live in host memory)."""
+    import jax
+
+    device = device or jax.devices()[0]
+    try:
+        stats = device.memory_stats() or {}
+    except Exception:  # a backend without memory statistics
+        stats = {}
+    if "bytes_limit" in stats:
+        return max(0, int(stats["bytes_limit"]) - int(stats.get("bytes_in_use", 0)))
+    return available_bytes()
+
+
 def gib(n: float) -> str:
     """Bytes as a short human-readable size."""
     if n >= 1024**3:
@@ -33,4 +49,4 @@ def gib(n: float) -> str:
     return f"{n / 1024**2:.0f} MiB"
 
 
-__all__ = ["available_bytes", "gib"]
+__all__ = ["available_bytes", "device_free_bytes", "gib"]

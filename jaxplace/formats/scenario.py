@@ -26,8 +26,9 @@ the scenario invalid, which ``plan_scenarios`` reports with a reason.
 ``plan_scenarios`` plans any list of scenarios in batches: the fields of each
 distinct map, resolution, object cells and field settings are computed once
 (scenarios that share a map share them), scenarios are planned in chunks whose
-memory stays under ``CHUNK_BYTES``, and a map whose fields alone do not fit the
-machine's memory is refused before anything is computed.
+memory stays under ``CHUNK_BYTES`` and a quarter of the device's free memory
+(``memory.device_free_bytes``), and a map whose fields alone do not fit that memory
+is refused before anything is computed.
 """
 
 from __future__ import annotations
@@ -44,7 +45,7 @@ from jaxplace.devices import padded_size, shard
 from jaxplace.errors import InputError, Where
 from jaxplace.formats.environment import Environment, padded_arrays, parse_cell, parse_class, parse_environment
 from jaxplace.formats.jsonio import as_dict, check_keys, describe, number, read_json, require
-from jaxplace.formats.memory import available_bytes, gib
+from jaxplace.formats.memory import device_free_bytes, gib
 from jaxplace.interaction import CLASS_INDEX, CLASSES, NUM_CLASSES, check_interaction, default_help, uniform_interaction
 from jaxplace.padding import MAP_BUCKET, OBJECT_BUCKET, batch_size, round_up
 from jaxplace.params import FIELD_NAMES, MAX_N_MAX, N_MAX, PARAM_NAMES, RANGES, FieldConfig, Params
@@ -447,9 +448,9 @@ def _padded(rows: list, size: int) -> list:
 
 
 def _check_memory(scenarios: list[Scenario], shape: tuple[int, int, int], budget: int) -> None:
-    """Refuse a map whose fields alone would not fit the machine's memory."""
+    """Refuse a map whose fields alone would not fit the device's memory."""
     need = PREPARE_FACTOR * field_bytes(*shape)
-    free = available_bytes()
+    free = device_free_bytes()
     if free is not None and need > free:
         s = scenarios[0]
         h, w, k = shape
@@ -462,7 +463,20 @@ def _check_memory(scenarios: list[Scenario], shape: tuple[int, int, int], budget
         )
 
 
-def plan_scenarios(scenarios: list[Scenario], *, chunk_bytes: int = CHUNK_BYTES, mesh=None) -> list[dict]:
+def chunk_budget(mesh=None) -> int:
+    """Bytes one batch of ``plan_scenarios`` may take: ``CHUNK_BYTES`` or a quarter of
+    the free memory of a device of ``mesh``, whichever is less, on each device."""
+    import jax
+
+    devs = list(mesh.devices.flat) if mesh is not None else jax.devices()[:1]
+    free = device_free_bytes(devs[0])
+    per = CHUNK_BYTES if free is None else max(1, min(CHUNK_BYTES, free // 4))
+    return per * len(devs)
+
+
+def plan_scenarios(
+    scenarios: list[Scenario], *, chunk_bytes: int | None = None, mesh=None, progress=None
+) -> list[dict]:
     """Plan every scenario; results in input order.
 
     Each result: ``valid``, ``belief`` (``n_max`` lists of the scenario's own ``K``
@@ -471,8 +485,10 @@ def plan_scenarios(scenarios: list[Scenario], *, chunk_bytes: int = CHUNK_BYTES,
     map size; within a group the fields of each distinct map, resolution, object
     cells and field settings are computed once, in chunks of at most
     ``MAX_PREPARE_CHUNK`` scenes, and the scenarios using them are planned in chunks of
-    at most ``MAX_PLAN_CHUNK``, each chunk sized to take at most ``chunk_bytes``. So
-    memory is flat in the number of scenarios that share a map. ``InputError`` for a
+    at most ``MAX_PLAN_CHUNK``, each chunk sized to take at most ``chunk_bytes``
+    (default ``chunk_budget(mesh)``, from the device's free memory). So memory is flat
+    in the number of scenarios that share a map. ``progress(done, total)`` is called
+    with the number of scenarios planned after each chunk. ``InputError`` for a
     map too large for the machine's memory and for a result that is not finite.
 
     ``mesh`` (``devices.local_mesh``; None: one device): every batch, of scenes and of
@@ -481,7 +497,9 @@ def plan_scenarios(scenarios: list[Scenario], *, chunk_bytes: int = CHUNK_BYTES,
     """
     if not scenarios:
         return []
+    chunk_bytes = chunk_budget(mesh) if chunk_bytes is None else chunk_bytes
     results: list[dict | None] = [None] * len(scenarios)
+    report = (lambda: progress(sum(r is not None for r in results), len(results))) if progress else None
     groups: dict[tuple, dict[tuple, list[int]]] = {}
     for i, s in enumerate(scenarios):
         groups.setdefault(_bucket(s.env), {}).setdefault(_field_key(s), []).append(i)
@@ -493,7 +511,7 @@ def plan_scenarios(scenarios: list[Scenario], *, chunk_bytes: int = CHUNK_BYTES,
         plan_chunk = max(1, min(MAX_PLAN_CHUNK, chunk_bytes // (PLAN_FACTOR * per)))
         for part in _chunks(members, prep_chunk):
             prep_size = prep_chunk if len(members) > prep_chunk else None
-            _plan_part(scenarios, part, shape, prep_size, plan_chunk, results, mesh)
+            _plan_part(scenarios, part, shape, prep_size, plan_chunk, results, mesh, report)
     return results
 
 
@@ -508,7 +526,7 @@ def _placed(tree, mesh):
 
 
 def _plan_part(
-    scenarios, part: list[list[int]], shape, prep_size: int | None, plan_chunk: int, results, mesh=None
+    scenarios, part: list[list[int]], shape, prep_size: int | None, plan_chunk: int, results, mesh=None, report=None
 ) -> None:
     """Prepare the distinct scenes of ``part`` (one list of scenario indices each) and
     plan all their scenarios into ``results``."""
@@ -547,6 +565,8 @@ def _plan_part(
             )
             for row, i in enumerate(chunk):
                 results[i] = _result(scenarios[i], plans, row)
+            if report is not None:
+                report()
 
 
 def _result(s: Scenario, plans: Plan, row: int) -> dict:
@@ -587,6 +607,7 @@ def plan_file(path, *, allow_outside: bool = False) -> dict:
 __all__ = [
     "InputError",
     "CHUNK_BYTES",
+    "chunk_budget",
     "Scenario",
     "field_bytes",
     "load_params_file",
