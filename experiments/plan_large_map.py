@@ -48,7 +48,7 @@ def scenario_file(path: Path, size: int, objects: int, scenarios: int, seed: int
     free[0, :] = free[-1, :] = free[:, 0] = free[:, -1] = False
     cells = np.argwhere(free)
     pick = cells[rng.choice(len(cells), objects + scenarios, replace=False)]
-    classes = ["cup", "fridge", "sofa", "bed", "table", "toilet", "laptop", "chair"]
+    classes = ["cup", "refrigerator", "sofa", "bed", "table", "toilet", "laptop", "chair"]
     rows = ["".join("." if x else "#" for x in row) for row in free]
     objs = [{"class": classes[i % len(classes)], "cell": [int(r), int(c)]} for i, (r, c) in enumerate(pick[:objects])]
     items = [

@@ -418,8 +418,10 @@ def field_bytes(h: int, w: int, k: int) -> int:
 
 #: Peak memory of preparing one scene, and of planning one scenario, in units of its
 #: ``field_bytes`` (the distance transform's state and the heading walk's carry; the
-#: gathered fields and the utility map).
-PREPARE_FACTOR, PLAN_FACTOR = 4, 2
+#: gathered fields and the utility map). Measured: a 1024 x 1024 map with 64 objects
+#: (0.76 GiB of fields) peaks at 12.8 GiB on the CPU (``experiments/plan_large_map.py``),
+#: 16.8 times its fields.
+PREPARE_FACTOR, PLAN_FACTOR = 17, 2
 
 
 def _field_key(s: Scenario) -> tuple:
@@ -488,7 +490,8 @@ def plan_scenarios(
     at most ``MAX_PLAN_CHUNK``, each chunk sized to take at most ``chunk_bytes``
     (default ``chunk_budget(mesh)``, from the device's free memory). So memory is flat
     in the number of scenarios that share a map. ``progress(done, total)`` is called
-    with the number of scenarios planned after each chunk. ``InputError`` for a
+    with the number of scenarios planned after each chunk of a map size whose
+    scenarios do not fit one batch. ``InputError`` for a
     map too large for the machine's memory and for a result that is not finite.
 
     ``mesh`` (``devices.local_mesh``; None: one device): every batch, of scenes and of
@@ -509,9 +512,10 @@ def plan_scenarios(
         per = field_bytes(*shape)
         prep_chunk = max(1, min(MAX_PREPARE_CHUNK, chunk_bytes // (PREPARE_FACTOR * per)))
         plan_chunk = max(1, min(MAX_PLAN_CHUNK, chunk_bytes // (PLAN_FACTOR * per)))
+        chunked = len(members) > prep_chunk or sum(map(len, members)) > plan_chunk
         for part in _chunks(members, prep_chunk):
             prep_size = prep_chunk if len(members) > prep_chunk else None
-            _plan_part(scenarios, part, shape, prep_size, plan_chunk, results, mesh, report)
+            _plan_part(scenarios, part, shape, prep_size, plan_chunk, results, mesh, report if chunked else None)
     return results
 
 
