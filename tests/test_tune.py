@@ -330,6 +330,7 @@ BAD_TUNE = {
     "held-out homes tuned on": (["--envs", "home_0,home_1", "--test-envs", "home_1"], "--test-envs"),
     "every built-in home tuned on": (["--envs", ",".join(f"home_{i}" for i in range(8))], "--test-envs"),
     "zero steps": (["--steps", "0"], "--steps"),
+    "unknown dynamics": (["--dynamics", "hover"], "--dynamics"),
     "negative travel weight": (["--travel-weight", "-1"], "--travel-weight"),
     "no such environment": (["--envs", "nowhere.json,home_0"], "--envs"),
     "real on two homes": (["--trajectories", "real", "--envs", "home_0,home_1"], "--envs"),

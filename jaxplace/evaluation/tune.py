@@ -158,12 +158,15 @@ def exact_metrics(
     seed: int,
     approaches: Sequence[str] = ("jaxplace",),
     chunk: int = 128,
+    dynamics=None,
 ):
     """The exact closed loop (``sim.driver.simulate``) with a setting of the tuned
-    parameters: a ``Result`` of numpy arrays, metrics ``[N, A]``."""
+    parameters: a ``Result`` of numpy arrays, metrics ``[N, A]``. ``dynamics``: a
+    backend of ``sim.dynamics.BACKENDS`` (None: kinematic)."""
     p = protocol_with(protocol, values)
+    kw = {} if dynamics is None else {"dynamics": dynamics}
     return simulate(
-        p, world_with_eps_d(world, p.fields.eps_d), trajectories, tuple(approaches), model, seed=seed, chunk=chunk
+        p, world_with_eps_d(world, p.fields.eps_d), trajectories, tuple(approaches), model, seed=seed, chunk=chunk, **kw
     )
 
 
@@ -310,6 +313,7 @@ class TuneConfig(NamedTuple):
     approaches: tuple = APPROACHES  # compared on the held-out data
     chunk: int = 128
     devices: int | None = None  # local devices the training and validation lanes are sharded over; None: all
+    dynamics: str = "kinematic"  # robot dynamics of the exact closed-loop checks (sim.dynamics.BACKENDS)
 
 
 class Split(NamedTuple):
@@ -504,7 +508,7 @@ def tune(
     ``InputError`` for bad input before anything is compiled. ``progress(step, train,
     validation)`` after each optimiser step; ``log(message)`` at each stage."""
     from jaxplace import __version__, devices
-    from jaxplace.evaluation import pipeline
+    from jaxplace.evaluation import inputs, pipeline
     from jaxplace.evaluation.report import table_markdown
     from jaxplace.evaluation.surrogate import (
         build_streams,
@@ -519,6 +523,7 @@ def tune(
     t0 = time.perf_counter()
     timing = {}
     env_list, test_list = _check_config(config)
+    dynamics = inputs.dynamics(config.dynamics)
     try:
         mesh = devices.local_mesh(config.devices)
     except ValueError as e:
@@ -597,13 +602,15 @@ def tune(
     say("exact closed loop on the validation split")
     exact_val = {}
     for name, vals in (("default", defaults), ("tuned", tuned)):
-        r = exact_metrics(vals, protocol, su.world, su.model, val.trajectories, seed, chunk=config.chunk)
+        r = exact_metrics(
+            vals, protocol, su.world, su.model, val.trajectories, seed, chunk=config.chunk, dynamics=dynamics
+        )
         exact_val[name] = mean_metrics(r)
     say("exact closed loop on the held-out data (Table I)")
     approaches = tuple(config.approaches)
     args = (su_test.protocol, su_test.world, su_test.model, test_trajs, seed)
-    base_res = exact_metrics(defaults, *args, approaches, config.chunk)
-    tuned_res = exact_metrics(tuned, *args, ("jaxplace",), config.chunk)
+    base_res = exact_metrics(defaults, *args, approaches, config.chunk, dynamics)
+    tuned_res = exact_metrics(tuned, *args, ("jaxplace",), config.chunk, dynamics)
     merged = jax.tree_util.tree_map(
         lambda a, b: np.concatenate([b, a], axis=1) if np.ndim(a) == 2 else a, base_res, tuned_res
     )
@@ -675,6 +682,7 @@ def tune(
         "candidates_padded": n_cand,
         "lanes": lanes,
         "devices": devices.describe(mesh),
+        "dynamics": config.dynamics,
         "settings": protocol.to_dict(),
         "objectives": objectives,
         "exact": {"validation": exact_val, "test": {"approaches": list(names), "summary": summary}},

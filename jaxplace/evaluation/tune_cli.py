@@ -142,6 +142,13 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
         help="assistance objective: seconds added per metre travelled (default 0.01)",
     )
     p.add_argument(
+        "--dynamics",
+        default="kinematic",
+        metavar="NAME",
+        help="robot motion of the exact closed-loop checks and Table I: 'kinematic' (default) or 'mjx' (simulated "
+        "bases, as for jaxplace evaluate); the surrogate's soft robot is the same for both",
+    )
+    p.add_argument(
         "--devices",
         type=positive_int,
         default=None,
@@ -178,6 +185,7 @@ def config_of(args):
         train=args.train,
         interaction=args.interaction,
         devices=args.devices,
+        dynamics=args.dynamics,
         seed=args.seed,
         fit=base.fit._replace(steps=args.steps, learning_rate=args.learning_rate),
         surrogate=AssistanceSettings(travel_weight=args.travel_weight),
