@@ -230,9 +230,12 @@ def help_weights(
     for the exact count, a temperature for the relaxed share of
     ``soft_significant`` (SPEC 12)."""
     if tau_w is None:
-        s = significant(bel, reach, sig_k).astype(bel.dtype)
-    else:
-        s = soft_significant(bel, reach, tau_w, sig_k)
+        sig = significant(bel, reach, sig_k)
+        n_sig = sig.sum(axis=-1)
+        n_help = (sig & obj_help[None, :]).sum(axis=-1)
+        ratio = n_help.astype(bel.dtype) / jnp.maximum(n_sig, 1).astype(bel.dtype)
+        return jnp.where(n_sig > 0, ratio, 0.0)
+    s = soft_significant(bel, reach, tau_w, sig_k)
     n_sig = s.sum(axis=-1)
     n_help = (s * obj_help.astype(bel.dtype)[None, :]).sum(axis=-1)
     return jnp.where(n_sig > 0, n_help / jnp.where(n_sig > 0, n_sig, 1.0), 0.0)
