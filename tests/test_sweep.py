@@ -300,3 +300,12 @@ def test_layout_fits_the_chunk_and_covers_everything(n_comb, sizes, chunk):
     assert lay.per_call * len(sizes) * lay.per_env <= max(chunk, len(sizes))
     assert lay.per_env * lay.trajectory_calls >= max(sizes)
     assert lay.per_call >= 1 and (lay.per_call == 1 or lay.trajectory_calls == 1)
+
+
+def test_rows_are_the_same_for_any_chunk(base, swept):
+    """Metrics are finished on the host from the loop's totals, so how the pairs are
+    batched (``--chunk``) changes no byte of ``results.csv``."""
+    out, _ = swept
+    other = base / "chunk32"
+    assert cli.main(["sweep", str(base / "sweep.yaml"), "--out", str(other), "--chunk", "32", "--quiet"]) == 0
+    assert (other / "results.csv").read_bytes() == (out / "results.csv").read_bytes()
