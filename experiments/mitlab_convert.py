@@ -78,57 +78,17 @@ def write_env(conv: floorplan.Conversion, data: Path) -> dict:
 
 
 def overlay_figure(conv: floorplan.Conversion, data: Path, out: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
+    """``jaxplace convert-plan``'s check-by-eye figure (``plots.floorplan``) of mitlab1."""
     import matplotlib.pyplot as plt
-    from matplotlib.colors import ListedColormap
 
-    rgb = floorplan.read_image(data / "subject1" / "floorplan.png")
-    env, px = conv.env, conv.px_per_cell
-    h, w = env.shape
-    fig, axes = plt.subplots(2, 1, figsize=(13, 12))
-    for ax, show_plan in zip(axes, (True, False)):
-        if show_plan:
-            ax.imshow(rgb, extent=(0, rgb.shape[1], rgb.shape[0], 0))
-        blocked = np.where(env.free, np.nan, 1.0)
-        ax.imshow(
-            blocked,
-            extent=(0, w * px, h * px, 0),
-            cmap=ListedColormap(["#d04040"]),
-            alpha=0.35 if show_plan else 0.8,
-            interpolation="nearest",
-        )
-        for x in np.arange(0, w * px + 1e-6, px):
-            ax.axvline(x, color="#999999", lw=0.2)
-        for y in np.arange(0, h * px + 1e-6, px):
-            ax.axhline(y, color="#999999", lw=0.2)
-        cmap = plt.get_cmap("tab20")
-        for s, (r, c), k in zip(conv.sensors, env.obj_cell, env.obj_class):
-            cx, cy = (c + 0.5) * px, (r + 0.5) * px
-            ax.plot([s.x, cx], [s.y, cy], color="k", lw=0.6)
-            ax.plot(cx, cy, "s", ms=6, color=cmap(int(k) % 20), mec="k", mew=0.5)
-            if not show_plan:
-                ax.text(cx + 1, cy - 1, s.sensor_id, fontsize=5)
-        for s in conv.dropped:
-            ax.plot(s.x, s.y, "x", color="0.3", ms=4, mew=0.8)
-        ax.set_xlim(0, max(rgb.shape[1], w * px))
-        ax.set_ylim(max(rgb.shape[0], h * px), 0)
-        ax.set_aspect("equal")
-        ax.set_xticks([])
-        ax.set_yticks([])
-    handles = [
-        plt.Line2D([], [], marker="s", ls="", color=cmap(i % 20), mec="k", label=CLASSES[i])
-        for i in sorted(set(env.obj_class.tolist()))
-    ]
-    handles.append(plt.Line2D([], [], marker="x", ls="", color="0.3", label="dropped sensor"))
-    axes[1].legend(handles=handles, loc="lower left", ncol=5, fontsize=7)
-    axes[0].set_title(
-        f"mitlab1 over the subject 1 plan: {h}x{w} cells of {env.resolution} m "
+    from jaxplace.plots.floorplan import overlay_figure as overlay
+
+    h, w = conv.env.shape
+    title = (
+        f"mitlab1 over the subject 1 plan: {h}x{w} cells of {conv.env.resolution} m "
         f"({conv.px_per_cell:g} px/cell), blocked cells red, objects squares (line to the sensor)"
     )
-    axes[1].set_title("mitlab1 grid alone, objects labelled by sensor id")
-    fig.tight_layout()
+    fig = overlay(floorplan.read_image(data / "subject1" / "floorplan.png"), conv, title=title)
     fig.savefig(out, dpi=150)
     plt.close(fig)
 

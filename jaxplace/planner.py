@@ -29,7 +29,7 @@ from jaxplace.belief import belief_sequence, first_belief_log, help_weights, log
 from jaxplace.candidates import Candidates, select_candidate
 from jaxplace.entry import entry_point
 from jaxplace.interaction import NUM_CLASSES, default_help, transition_operator, uniform_interaction
-from jaxplace.params import N_MAX, FieldConfig, Params
+from jaxplace.params import N_MAX, FieldConfig, Params, Temperatures
 from jaxplace.utility import inverse_distance, object_weights, select_target, utility_map
 
 
@@ -261,16 +261,32 @@ def snap_cell(fields: Fields, cell: Int[Array, "2"]) -> tuple[Int[Array, "2"], B
     return jnp.stack([idx // w, idx % w]).astype(jnp.int32), ok
 
 
-def _plan(
+class Weighed(NamedTuple):
+    """The planner's stages up to the object weights, for one observation (shared by
+    ``plan`` and the relaxed ``relaxed.soft_plan``)."""
+
+    person_ok: Bool[Array, ""]  # the person's position snapped to a free cell
+    robot: Int[Array, "2"]  # the robot's (snapped) cell; the person's if not given
+    robot_ok: Bool[Array, ""]  # the robot's position snapped (True if not given)
+    reach: Bool[Array, " K"]  # objects reachable from the person
+    belief: Float[Array, "N K"]  # bel^1 .. bel^n_max
+    w: Float[Array, " N"]  # w(1) .. w(n_max)
+    a: Float[Array, " K"]  # object weights: U(X) = sum_j a_j / (d_j(X) + eps_d)
+
+
+def weigh(
     params: Params,
     scene: Scene,
     fields: Fields,
     model: Model,
     obs: Observation,
     n_max: int,
-    candidates: Candidates | None = None,
-    with_map: bool = True,
-):
+    temps: Temperatures | None = None,
+) -> Weighed:
+    """Snapping (SPEC 5), the belief over the next ``n_max`` objects (SPEC 6-7),
+    ``w(n)`` (SPEC 8) and the object weights of the utility (SPEC 9). ``temps``:
+    ``None`` for the exact rules, ``Temperatures`` for SPEC 12's relaxed likelihood
+    and significance test."""
     person, person_ok = snap_cell(fields, obs.cell)
     has_robot = obs.robot_cell[0] >= 0
     robot_snapped, robot_ok = snap_cell(fields, obs.robot_cell)
@@ -283,11 +299,24 @@ def _plan(
     transition = transition_operator(model.interaction, scene.obj_class, scene.obj_valid, reach)
     obj_help = object_help(scene, model)
 
-    log_lik = log_likelihood(params, d_h, theta_opt, obs.theta, obs.speed, reach)
+    log_lik = log_likelihood(params, d_h, theta_opt, obs.theta, obs.speed, reach, temps)
     pri = prior(transition, model.interaction, scene.obj_class, scene.obj_valid, reach, obs.last_object, obs.last_class)
     bel = belief_sequence(first_belief_log(log_lik, pri, reach), transition, n_max)
-    w = help_weights(bel, reach, obj_help, params.sig_k)
-    a = object_weights(bel, w, obj_help)
+    w = help_weights(bel, reach, obj_help, params.sig_k, None if temps is None else temps.tau_w)
+    return Weighed(person_ok, robot, robot_ok, reach, bel, w, object_weights(bel, w, obj_help))
+
+
+def _plan(
+    params: Params,
+    scene: Scene,
+    fields: Fields,
+    model: Model,
+    obs: Observation,
+    n_max: int,
+    candidates: Candidates | None = None,
+    with_map: bool = True,
+):
+    person_ok, robot, robot_ok, reach, bel, w, a = weigh(params, scene, fields, model, obs, n_max)
     if candidates is None or with_map:
         u = utility_map(a, fields.inv_dist)
         in_reach = scene.free & (fields.label == fields.label[robot[0], robot[1]])

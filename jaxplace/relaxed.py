@@ -28,12 +28,10 @@ from typing import NamedTuple
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float
 
-from jaxplace.belief import belief_sequence, first_belief_log, help_weights, log_likelihood, prior
 from jaxplace.candidates import Candidates, soft_select_candidate
-from jaxplace.interaction import transition_operator
 from jaxplace.params import N_MAX, Params, Temperatures
-from jaxplace.planner import Fields, Model, Observation, Scene, object_help, snap_cell
-from jaxplace.utility import inverse_distance, object_weights, soft_select_target, utility_map
+from jaxplace.planner import Fields, Model, Observation, Scene, weigh
+from jaxplace.utility import inverse_distance, soft_select_target, utility_map
 
 
 class SoftPlan(NamedTuple):
@@ -75,23 +73,7 @@ def soft_plan(
     over them ``[P]``; without, over the whole grid ``[H, W]``. ``eps_d``: recompute
     the utility's inverse distances with this regulariser (default: the cached ones).
     """
-    person, person_ok = snap_cell(fields, obs.cell)
-    has_robot = obs.robot_cell[0] >= 0
-    robot_snapped, robot_ok = snap_cell(fields, obs.robot_cell)
-    robot = jnp.where(has_robot, robot_snapped, person)
-    robot_ok = robot_ok | ~has_robot
-
-    d_h = fields.dist[:, person[0], person[1]]
-    theta_opt = fields.heading[:, person[0], person[1]]
-    reach = scene.obj_valid & jnp.isfinite(d_h) & person_ok
-    transition = transition_operator(model.interaction, scene.obj_class, scene.obj_valid, reach)
-    obj_help = object_help(scene, model)
-
-    log_lik = log_likelihood(params, d_h, theta_opt, obs.theta, obs.speed, reach, temps)
-    pri = prior(transition, model.interaction, scene.obj_class, scene.obj_valid, reach, obs.last_object, obs.last_class)
-    bel = belief_sequence(first_belief_log(log_lik, pri, reach), transition, n_max)
-    w = help_weights(bel, reach, obj_help, params.sig_k, temps.tau_w)
-    a = object_weights(bel, w, obj_help)
+    person_ok, robot, robot_ok, reach, bel, w, a = weigh(params, scene, fields, model, obs, n_max, temps)
     if candidates is None:
         inv = fields.inv_dist if eps_d is None else inverse_distance(fields.dist, eps_d)
         u = utility_map(a, inv)

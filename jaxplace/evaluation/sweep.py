@@ -902,6 +902,8 @@ def _record_rows(table: Table) -> list[dict]:
 
 def add_parser(subparsers, figures: Callable[[Table, Path], list] | None = None):
     """Register ``sweep`` on the CLI's subparsers; ``figures`` draws the plots."""
+    from jaxplace.evaluation.cli import positive_int
+
     p = subparsers.add_parser(
         "sweep", help="the evaluation over a grid of settings, batched and resumable (results.csv, plots)"
     )
@@ -909,32 +911,20 @@ def add_parser(subparsers, figures: Callable[[Table, Path], list] | None = None)
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (rerun the same command to resume)")
     p.add_argument(
         "--chunk",
-        type=_positive_int,
+        type=positive_int,
         default=DEFAULT_CHUNK,
         help=f"(combination, trajectory) pairs per compiled call (default {DEFAULT_CHUNK}); lower it to use less "
         "memory (the rows are the same for any value: metrics are finished on the host)",
     )
     p.add_argument(
         "--devices",
-        type=_positive_int,
+        type=positive_int,
         default=None,
         help="local devices to shard the trajectories over (default: all)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=lambda args: run(args, figures))
     return p
-
-
-def _positive_int(text: str) -> int:
-    import argparse
-
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a whole number, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1, got {v}")
-    return v
 
 
 def run(args, figures: Callable[[Table, Path], list] | None = None) -> int:

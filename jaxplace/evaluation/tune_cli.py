@@ -23,7 +23,7 @@ import math
 import os
 import sys
 
-from jaxplace.evaluation.cli import positive_int, seed
+from jaxplace.evaluation.cli import positive_int, seed, trajectories
 from jaxplace.evaluation.tune import (
     DEFAULT_STEPS,
     DEFAULT_TEST_TRAJECTORIES,
@@ -35,19 +35,6 @@ from jaxplace.evaluation.tune import (
 PROG = "jaxplace"
 EXIT_USAGE = 2
 DEFAULT_OUT = "tuned"
-
-
-def trajectories(text: str):
-    """``--trajectories``: a positive count, ``real``, or a recorded-trajectory file."""
-    if text == "real":
-        return "real"
-    try:
-        v = int(text)
-    except ValueError:
-        return text  # a file
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1, got {v}")
-    return v
 
 
 def non_negative(text: str) -> float:
@@ -238,4 +225,4 @@ def run(args, render_loss) -> int:
     return 0
 
 
-__all__ = ["add_arguments", "add_parser", "config_of", "run", "trajectories"]
+__all__ = ["add_arguments", "add_parser", "config_of", "run"]
