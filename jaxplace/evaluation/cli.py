@@ -36,6 +36,7 @@ the same outputs as a run of one process, then removes the parts.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 
@@ -76,6 +77,25 @@ def seed(text: str) -> int:
         raise argparse.ArgumentTypeError(f"must be a whole number, got {text!r}") from None
     if not 0 <= v < 2**32:
         raise argparse.ArgumentTypeError(f"must be in [0, 2**32), got {v}")
+    return v
+
+
+def non_negative(text: str) -> float:
+    """A finite number >= 0 (``--gap-min``, ``--travel-weight`` and the like)."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
+    if not math.isfinite(v) or v < 0:
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text!r}")
+    return v
+
+
+def positive(text: str) -> float:
+    """A finite number > 0."""
+    v = non_negative(text)
+    if v == 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text!r}")
     return v
 
 

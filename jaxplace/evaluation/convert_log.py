@@ -18,21 +18,12 @@ line and the field, exits with status 2 and writes nothing.
 from __future__ import annotations
 
 import argparse
-import math
 import sys
+
+from jaxplace.evaluation.cli import non_negative
 
 PROG = "jaxplace"
 EXIT_USAGE = 2
-
-
-def _minutes(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number of minutes, got {text!r}") from None
-    if not math.isfinite(v) or v < 0:
-        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text!r}")
-    return v
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -54,7 +45,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--gap-min",
-        type=_minutes,
+        type=non_negative,
         default=DEFAULT_GAP_MIN,
         metavar="M",
         help=f"a new trajectory begins after a gap of more than M minutes between uses (default {DEFAULT_GAP_MIN:g})",

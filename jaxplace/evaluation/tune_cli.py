@@ -23,7 +23,7 @@ import math
 import os
 import sys
 
-from jaxplace.evaluation.cli import positive_int, seed, trajectories
+from jaxplace.evaluation.cli import non_negative, positive, positive_int, seed, trajectories
 from jaxplace.evaluation.tune import (
     DEFAULT_STEPS,
     DEFAULT_TEST_TRAJECTORIES,
@@ -35,23 +35,6 @@ from jaxplace.evaluation.tune import (
 PROG = "jaxplace"
 EXIT_USAGE = 2
 DEFAULT_OUT = "tuned"
-
-
-def non_negative(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
-    if not math.isfinite(v) or v < 0:
-        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text!r}")
-    return v
-
-
-def positive(text: str) -> float:
-    v = non_negative(text)
-    if v == 0:
-        raise argparse.ArgumentTypeError(f"must be > 0, got {text!r}")
-    return v
 
 
 def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
