@@ -19,10 +19,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import sys
 import time
+
+from machine import load_average, record
 
 
 def main(argv=None) -> int:
@@ -47,6 +47,7 @@ def main(argv=None) -> int:
     from jaxplace.sim.world import build_world, host_tables, with_goal_values
 
     t_import = time.perf_counter()
+    machine = record()
     envs, _ = inputs.environments(None)
     protocol = inputs.protocol(None, envs)
     training = routines.training_sequences(args.seed)
@@ -72,10 +73,8 @@ def main(argv=None) -> int:
     t_end = time.perf_counter()
     steps = args.trajectories * protocol.static.num_steps
     rec = {
-        "device": str(jax.devices()[0]),
-        "platform": platform.platform(),
-        "cpu_count": os.cpu_count(),
-        "jax": jax.__version__,
+        **machine,
+        "load_average_at_end": load_average(),
         "trajectories": args.trajectories,
         "chunk": args.chunk,
         "approaches": 6,

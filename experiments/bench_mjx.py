@@ -34,11 +34,12 @@ import argparse
 import functools
 import json
 import os
-import platform
 import statistics
 import sys
 import time
 import warnings
+
+from machine import load_average, record
 
 
 def timed(fns, repeat: int, warm: bool = True) -> tuple[list[float], list[float]]:
@@ -242,8 +243,6 @@ def main(argv=None) -> int:
     import contextlib
     import io
 
-    import jax
-
     with contextlib.redirect_stdout(io.StringIO()):
         import mujoco
         from mujoco import mjx  # noqa: F401
@@ -251,13 +250,9 @@ def main(argv=None) -> int:
     batches = [int(x) for x in args.batches.split(",")]
     skip = set(filter(None, args.skip.split(",")))
     rec = {
-        "device": str(jax.devices()[0]),
-        "platform": platform.platform(),
-        "cpu_count": os.cpu_count(),
-        "jax": jax.__version__,
+        **record(),
         "mujoco": mujoco.__version__,
         "args": vars(args),
-        "load_average_at_start": list(os.getloadavg()),
     }
     if "physics" not in skip:
         rec["physics"] = physics(batches, args.steps, args.c_steps, args.repeat, args.seed)
@@ -282,7 +277,7 @@ def main(argv=None) -> int:
         )
         for r in rows:
             print(f"| {r['dynamics']} | {r['trajectory_steps_per_s']:,} | {r['slowdown_vs_kinematic']:.2f}x |")
-    rec["load_average_at_end"] = list(os.getloadavg())
+    rec["load_average_at_end"] = load_average()
     if args.out:
         with open(args.out, "w") as f:
             json.dump(rec, f, indent=1)

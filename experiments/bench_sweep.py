@@ -28,10 +28,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import sys
 import time
+
+from machine import load_average, record
 
 
 def main(argv=None) -> int:
@@ -47,7 +47,6 @@ def main(argv=None) -> int:
     p.add_argument("--out", default=None, help="write the record as JSON here")
     args = p.parse_args(argv)
 
-    import jax
     import numpy as np
 
     from jaxplace.evaluation import inputs, pipeline, sweep
@@ -57,7 +56,7 @@ def main(argv=None) -> int:
     from jaxplace.sim.metrics import METRICS
     from jaxplace.sim.policies import APPROACHES
 
-    load_start = os.getloadavg()[0]
+    machine = record()
     speeds = [float(x) for x in args.speeds.split(",")]
     eps_t = [float(x) for x in args.eps_t.split(",")]
     combos = [{"robot_speed": v, "eps_t": e} for v in speeds for e in eps_t]
@@ -104,11 +103,8 @@ def main(argv=None) -> int:
     steps = g * n * protocols[0].static.num_steps
     last = {k: v[-1] for k, v in runs.items()}
     rec = {
-        "device": str(jax.devices()[0]),
-        "platform": platform.platform(),
-        "cpu_count": os.cpu_count(),
-        "load_average_1min": [round(load_start, 2), round(os.getloadavg()[0], 2)],  # at start and end
-        "jax": jax.__version__,
+        **machine,
+        "load_average_at_end": load_average(),
         "envs": [e.name for e in envs],
         "combinations": g,
         "grid": {"robot_speed": speeds, "eps_t": eps_t},

@@ -17,11 +17,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import time
 
 import jax
 import numpy as np
+from machine import load_average, record
 
 
 def main(argv=None) -> int:
@@ -35,6 +35,8 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
 
     import optax
+
+    machine = record()
 
     from jaxplace.evaluation import pipeline, surrogate, tune
 
@@ -105,10 +107,8 @@ def main(argv=None) -> int:
         rows.append(row)
         print(json.dumps(row), flush=True)
     out = {
-        "device": str(jax.devices()[0]),
-        "device_kind": jax.devices()[0].device_kind,
-        "platform": platform.platform(),
-        "jax": jax.__version__,
+        **machine,
+        "load_average_at_end": load_average(),
         "homes": [e.name for e, _ in envs],
         "setup_s": round(setup_s, 3),
         "repeats": args.repeats,
