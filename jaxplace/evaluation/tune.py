@@ -41,6 +41,7 @@ from jaxplace.evaluation.surrogate import OBJECTIVES, AssistanceSettings
 from jaxplace.params import Params, Temperatures
 from jaxplace.planner import Model
 from jaxplace.sim.driver import simulate
+from jaxplace.sim.dynamics import KINEMATIC, Dynamics
 from jaxplace.sim.policies import APPROACHES
 from jaxplace.sim.settings import Protocol
 from jaxplace.sim.world import World
@@ -158,16 +159,14 @@ def exact_metrics(
     seed: int,
     approaches: Sequence[str] = ("jaxplace",),
     chunk: int = 128,
-    dynamics=None,
+    dynamics: Dynamics = KINEMATIC,
 ):
     """The exact closed loop (``sim.driver.simulate``) with a setting of the tuned
     parameters: a ``Result`` of numpy arrays, metrics ``[N, A]``. ``dynamics``: a
-    backend of ``sim.dynamics.BACKENDS`` (None: kinematic)."""
+    backend of ``sim.dynamics.BACKENDS``."""
     p = protocol_with(protocol, values)
-    kw = {} if dynamics is None else {"dynamics": dynamics}
-    return simulate(
-        p, world_with_eps_d(world, p.fields.eps_d), trajectories, tuple(approaches), model, seed=seed, chunk=chunk, **kw
-    )
+    w = world_with_eps_d(world, p.fields.eps_d)
+    return simulate(p, w, trajectories, tuple(approaches), model, seed=seed, chunk=chunk, dynamics=dynamics)
 
 
 def mean_metrics(result, a: int = 0) -> dict[str, float]:

@@ -502,7 +502,13 @@ def plan_scenarios(
         return []
     chunk_bytes = chunk_budget(mesh) if chunk_bytes is None else chunk_bytes
     results: list[dict | None] = [None] * len(scenarios)
-    report = (lambda: progress(sum(r is not None for r in results), len(results))) if progress else None
+    planned = [0]  # scenarios planned so far, every group's, for ``progress``
+
+    def report(n: int, show: bool) -> None:
+        planned[0] += n
+        if show:
+            progress(planned[0], len(scenarios))
+
     groups: dict[tuple, dict[tuple, list[int]]] = {}
     for i, s in enumerate(scenarios):
         groups.setdefault(_bucket(s.env), {}).setdefault(_field_key(s), []).append(i)
@@ -515,7 +521,16 @@ def plan_scenarios(
         chunked = len(members) > prep_chunk or sum(map(len, members)) > plan_chunk
         for part in _chunks(members, prep_chunk):
             prep_size = prep_chunk if len(members) > prep_chunk else None
-            _plan_part(scenarios, part, shape, prep_size, plan_chunk, results, mesh, report if chunked else None)
+            _plan_part(
+                scenarios,
+                part,
+                shape,
+                prep_size,
+                plan_chunk,
+                results,
+                mesh,
+                partial(report, show=chunked) if progress else None,
+            )
     return results
 
 
@@ -570,7 +585,7 @@ def _plan_part(
             for row, i in enumerate(chunk):
                 results[i] = _result(scenarios[i], plans, row)
             if report is not None:
-                report()
+                report(len(chunk))
 
 
 def _result(s: Scenario, plans: Plan, row: int) -> dict:
