@@ -17,11 +17,12 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
+
+from machine import record
 
 CHILD = r"""
 import json, resource, sys, time
@@ -82,11 +83,8 @@ def main(argv=None) -> int:
             print(r.stderr[-3000:], file=sys.stderr)
             return 1
         child = json.loads(r.stdout.strip().splitlines()[-1])
-    import jax
-
     rec = {
-        "machine": {"platform": platform.platform(), "cpus": os.cpu_count(), "device": str(jax.devices()[0])},
-        "jax": jax.__version__,
+        "machine": record(),
         "map": [args.size, args.size],
         "objects": args.objects,
         "scenarios": args.scenarios,
