@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import statistics
 import sys
 import time
@@ -30,6 +29,8 @@ import jax.numpy as jnp
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from machine import record  # noqa: E402
 
 import jaxplace as jp  # noqa: E402
 from jaxplace import geodesic, grid  # noqa: E402
@@ -306,15 +307,10 @@ def main(argv=None) -> int:
     rng = np.random.default_rng(0)
     dev = jax.devices()[0]
     gpu = dev.platform == "gpu"
-    info = {
-        "device": f"{dev.platform}: {getattr(dev, 'device_kind', '')}",
-        "host": platform.processor() or platform.machine(),
-        "cpu_count": __import__("os").cpu_count(),
-        "jax": jax.__version__,
-        "kernel": how.kernel,
-    }
+    info = {**record(), "kernel": how.kernel}
     print(
-        f"# bench_geodesic on {info['device']} ({info['cpu_count']} CPUs), jax {info['jax']}, kernel {info['kernel']}",
+        f"# bench_geodesic on {info['device_kind']} ({info['cpu_count']} CPUs), jax {info['jax']}, "
+        f"kernel {info['kernel']}",
         flush=True,
     )
     results: dict = {"machine": info}

@@ -40,6 +40,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from machine import load_average, record  # noqa: E402
+
 import jaxplace as jp  # noqa: E402
 from jaxplace import candidates  # noqa: E402
 
@@ -105,6 +107,7 @@ def main() -> None:
     ap.add_argument("--out", type=Path)
     args = ap.parse_args()
     reps = 3 if args.quick else args.reps
+    machine = record()
 
     rng = np.random.default_rng(0)
     free = rng.random((64, 64)) >= 0.1
@@ -235,18 +238,16 @@ def main() -> None:
     )
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
-        record = {
+        result = {
             "benchmark": "experiments/bench_plain_calls.py",
-            "device": device,
-            "machine": platform.platform(),
-            "processor": platform.processor() or platform.machine(),
-            "jax_version": jax.__version__,
+            **machine,
+            "load_average_at_end": load_average(),
             "map": "64x64, 10% blocked, 14 objects, resolution 0.25 m, default FieldConfig",
             "reps": reps,
             "rows": rows,
             "scipy_dijkstra_s": dij,
         }
-        args.out.write_text(json.dumps(record, indent=1) + "\n")
+        args.out.write_text(json.dumps(result, indent=1) + "\n")
 
 
 if __name__ == "__main__":

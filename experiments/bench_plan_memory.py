@@ -33,6 +33,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from machine import record
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -158,17 +159,15 @@ def main() -> None:
             print(f"| {r['scenarios']:,} | {r['code']} | {r['status']} | | {peak} |")
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
-        record = {
+        result = {
             "benchmark": "experiments/bench_plan_memory.py",
-            "device": device,
-            "machine": platform.platform(),
-            "processor": platform.processor() or platform.machine(),
+            **record(),
             "before": args.before,
             "cap_gib": args.cap_gib,
             "map": "64x64, 10% blocked, 14 objects, resolution 0.25 m; scenarios differ in the observation",
             "rows": rows,
         }
-        args.out.write_text(json.dumps(record, indent=1) + "\n")
+        args.out.write_text(json.dumps(result, indent=1) + "\n")
 
 
 if __name__ == "__main__":

@@ -27,7 +27,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import sys
 import time
 from pathlib import Path
@@ -49,14 +48,9 @@ def main(argv=None) -> int:
     import jax
 
     skip = set(filter(None, args.skip.split(",")))
-    rec = {
-        "device": str(jax.devices()[0]),
-        "device_kind": jax.devices()[0].device_kind,
-        "local_devices": len(jax.local_devices()),
-        "cpu_count": os.cpu_count(),
-        "platform": platform.platform(),
-        "jax": jax.__version__,
-    }
+    from machine import load_average, record
+
+    rec = record()
     print(f"# bench_scaling on {rec['device_kind']} x {rec['local_devices']} ({rec['cpu_count']} CPUs)", flush=True)
     if "devices" not in skip:
         rec["devices"] = bench_devices(args.trajectories, [c for c in counts if c <= len(jax.local_devices())])
@@ -64,6 +58,7 @@ def main(argv=None) -> int:
         rec["map_size"] = bench_map_size()
     if "objects" not in skip:
         rec["object_count"] = bench_object_count()
+    rec["load_average_at_end"] = load_average()
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(rec, indent=1))
