@@ -69,6 +69,25 @@ def main(argv=None) -> int:
         return float(np.median(ts))
 
     rows = []
+
+    def save(complete: bool) -> None:
+        """Write what is measured so far (after every batch size: a run cut short by a
+        time limit keeps its finished rows; ``complete`` says whether every size ran)."""
+        if not args.out:
+            return
+        from jaxplace.formats.files import write_file
+
+        out = {
+            **machine,
+            "load_average_at_end": load_average(),
+            "homes": [e.name for e, _ in envs],
+            "setup_s": round(setup_s, 3),
+            "repeats": args.repeats,
+            "complete": complete,
+            "rows": rows,
+        }
+        write_file(args.out, json.dumps(out, indent=1) + "\n", parents=True)
+
     defaults = tune.default_values()
     for n in sizes:
         idx = np.arange(n)
@@ -106,18 +125,7 @@ def main(argv=None) -> int:
         }
         rows.append(row)
         print(json.dumps(row), flush=True)
-    out = {
-        **machine,
-        "load_average_at_end": load_average(),
-        "homes": [e.name for e, _ in envs],
-        "setup_s": round(setup_s, 3),
-        "repeats": args.repeats,
-        "rows": rows,
-    }
-    if args.out:
-        from jaxplace.formats.files import write_file
-
-        write_file(args.out, json.dumps(out, indent=1) + "\n", parents=True)
+        save(len(rows) == len(sizes))
     return 0
 
 

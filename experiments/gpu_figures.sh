@@ -6,7 +6,7 @@
 #   experiments/gpu_figures.sh [OUT_DIR]        (default experiments/results)
 # Every benchmark writes its JSON (with the machine record: device, host, versions,
 # load average) into OUT_DIR and its log beside it as log_<name>.txt; a benchmark that
-# fails or runs out of time leaves the others' files in place. At most about 11 minutes
+# fails or runs out of time leaves the others' files in place. At most about 12 minutes
 # in all; ONLY="evaluate physics tune" (names below) runs a part, e.g. to fit two calls
 # of a lent machine that stops a command after 10 minutes.
 #
@@ -39,7 +39,7 @@ run 90 evaluate python3 experiments/bench_evaluate.py --trajectories 100000 --ch
     --out "$out/bench_evaluate_gpu_100k.json"
 run 100 physics python3 experiments/bench_mjx.py --skip loop --batches 1024,8192,32768 --steps 1000 \
     --c-steps 100 --backend-steps 100 --repeat 3 --out "$out/bench_mjx_gpu_physics.json"
-run 100 tune python3 experiments/bench_tune.py --trajectories 64,256,1024 --lanes 16 --repeats 3 \
+run 150 tune python3 experiments/bench_tune.py --trajectories 64,256,1024 --lanes 16 --repeats 3 \
     --out "$out/bench_tune_gpu.json"
 run 170 loop python3 experiments/bench_mjx.py --skip physics,backend --trajectories 16384 --chunk 16384 \
     --max-time 600 --substeps 4,1 --repeat 2 --out "$out/bench_mjx_gpu_loop.json"
