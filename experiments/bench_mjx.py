@@ -129,6 +129,7 @@ def physics(batches, steps, c_steps, repeat, seed):
                     "max_abs_qpos_difference_after_c_steps": float(np.abs(q_c - q_mjx).max()),
                 }
             )
+            print(json.dumps(rows[-1]), flush=True)
     return rows
 
 
@@ -176,6 +177,7 @@ def backend(batches, steps, repeat, seed):
                 "physics_steps_per_s": round(b * steps * static.base_substeps / t),
             }
         )
+        print(json.dumps(rows[-1]), flush=True)
     return rows
 
 
@@ -203,6 +205,7 @@ def closed_loop(trajectories, chunk, max_time, repeat, seed, substeps):
         t0 = time.perf_counter()
         results[name] = fn()  # compiles
         first.append(time.perf_counter() - t0)
+        print(f"closed loop, {name}: first call {first[-1]:.1f} s", flush=True)
         fns.append(fn)
     times, ratios = timed(fns, repeat, warm=False)
     rows = [
@@ -262,11 +265,13 @@ def main(argv=None) -> int:
                 f"| {r['batch']:,} | {r['mjx_robot_steps_per_s']:,} | {r['c_robot_steps_per_s']:,} ({r['c_threads']}) "
                 f"| {r['mjx_over_c']:.2f}x |"
             )
+        save(rec, args.out)
     if "backend" not in skip:
         rec["backend"] = backend(batches, args.backend_steps, args.repeat, args.seed)
         print("\n| batch | backend loop steps/s | physics steps/s in it |\n|---|---|---|")
         for r in rec["backend"]:
             print(f"| {r['batch']:,} | {r['loop_steps_per_s']:,} | {r['physics_steps_per_s']:,} |")
+        save(rec, args.out)
     if "loop" not in skip:
         substeps = [int(x) for x in args.substeps.split(",") if x]
         rows, n_steps = closed_loop(args.trajectories, args.chunk, args.max_time, args.repeat, args.seed, substeps)
@@ -277,11 +282,16 @@ def main(argv=None) -> int:
         )
         for r in rows:
             print(f"| {r['dynamics']} | {r['trajectory_steps_per_s']:,} | {r['slowdown_vs_kinematic']:.2f}x |")
-    rec["load_average_at_end"] = load_average()
-    if args.out:
-        with open(args.out, "w") as f:
-            json.dump(rec, f, indent=1)
+    save(rec, args.out)
     return 0
+
+
+def save(rec: dict, out) -> None:
+    """Write what is measured so far (after every part, so that a run cut short by a
+    time limit keeps its finished parts)."""
+    if out:
+        with open(out, "w") as f:
+            json.dump({**rec, "load_average_at_end": load_average()}, f, indent=1)
 
 
 if __name__ == "__main__":
