@@ -102,19 +102,25 @@ def _writable_ancestor(path, folder: Path) -> None:
         raise _error(path, "cannot write: permission denied")
 
 
-def check_output_file(path, *, parents: bool = False) -> Path:
-    """``path`` can take a new file: it is absent or a regular file (not a symlink,
-    device, FIFO or folder), in a writable folder (with ``parents``: or in a folder
-    that can be created). Returns it as a ``Path``."""
+def _output_status(path) -> tuple[Path, os.stat_result | None]:
+    """``path`` as a ``Path`` and its ``lstat`` (``None`` if absent); an empty or
+    unreadable path is an error."""
     if str(path) == "":
         raise _error(path, "empty path")
     p = Path(path)
     try:
-        st = os.lstat(p)
+        return p, os.lstat(p)
     except FileNotFoundError:
-        st = None
+        return p, None
     except OSError as e:
         raise _error(path, f"cannot write: {e.strerror}") from None
+
+
+def check_output_file(path, *, parents: bool = False) -> Path:
+    """``path`` can take a new file: it is absent or a regular file (not a symlink,
+    device, FIFO or folder), in a writable folder (with ``parents``: or in a folder
+    that can be created). Returns it as a ``Path``."""
+    p, st = _output_status(path)
     if st is not None:
         if stat.S_ISLNK(st.st_mode):
             raise _error(path, "cannot write: it is a symbolic link; give a regular file")
@@ -138,15 +144,7 @@ def check_output_dir(path, names=None) -> Path:
     outputs are written) or a real folder (not a symlink) in a writable parent.
     ``names``: the files the command writes; an existing folder holding anything else
     is refused, since committing the new set replaces the whole folder."""
-    if str(path) == "":
-        raise _error(path, "empty path")
-    p = Path(path)
-    try:
-        st = os.lstat(p)
-    except FileNotFoundError:
-        st = None
-    except OSError as e:
-        raise _error(path, f"cannot write: {e.strerror}") from None
+    p, st = _output_status(path)
     if st is not None:
         if stat.S_ISLNK(st.st_mode):
             raise _error(path, "cannot write: it is a symbolic link; give a real folder")
