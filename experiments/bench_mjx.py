@@ -288,10 +288,12 @@ def main(argv=None) -> int:
 
 def save(rec: dict, out) -> None:
     """Write what is measured so far (after every part, so that a run cut short by a
-    time limit keeps its finished parts)."""
+    time limit keeps its finished parts), atomically (a kill mid-write leaves the
+    previous file)."""
     if out:
-        with open(out, "w") as f:
-            json.dump({**rec, "load_average_at_end": load_average()}, f, indent=1)
+        from jaxplace.formats.files import write_file
+
+        write_file(out, json.dumps({**rec, "load_average_at_end": load_average()}, indent=1) + "\n", parents=True)
 
 
 if __name__ == "__main__":

@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import statistics
 import sys
 import time
@@ -220,8 +219,7 @@ def main() -> None:
     )
     dij_first, dij = timed(scipy_dijkstra(free, src), reps)
 
-    device = str(jax.devices()[0])
-    print(f"device {device}, {platform.processor() or platform.machine()}, jax {jax.__version__}, reps {reps}")
+    print(f"device {machine['device']}, {machine['processor']}, jax {machine['jax']}, reps {reps}")
     print("| entry point | eager (ms) | plain 1st call (s) | plain (ms) | jitted (ms) | plain / jitted |")
     print("|---|---:|---:|---:|---:|---:|")
     for r in rows:

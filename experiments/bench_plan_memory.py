@@ -24,7 +24,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import re
 import subprocess
 import sys
@@ -144,10 +143,8 @@ def main() -> None:
         finally:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(before)], check=False)
 
-    import jax
-
-    device = str(jax.devices()[0])
-    print(f"\ndevice {device}, {platform.processor() or platform.machine()}, cap {args.cap_gib:g} GiB")
+    machine = record()
+    print(f"\ndevice {machine['device']}, {machine['processor']}, cap {args.cap_gib:g} GiB")
     print("| scenarios | code | first call (s) | second call (s) | peak memory (GiB) |")
     print("|---:|---|---:|---:|---:|")
     for r in rows:
@@ -161,7 +158,7 @@ def main() -> None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         result = {
             "benchmark": "experiments/bench_plan_memory.py",
-            **record(),
+            **machine,
             "before": args.before,
             "cap_gib": args.cap_gib,
             "map": "64x64, 10% blocked, 14 objects, resolution 0.25 m; scenarios differ in the observation",

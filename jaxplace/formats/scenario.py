@@ -502,12 +502,13 @@ def plan_scenarios(
         return []
     chunk_bytes = chunk_budget(mesh) if chunk_bytes is None else chunk_bytes
     results: list[dict | None] = [None] * len(scenarios)
-    planned = [0]  # scenarios planned so far, every group's, for ``progress``
+    planned = 0  # scenarios planned so far, every group's, for ``progress``
 
     def report(n: int, show: bool) -> None:
-        planned[0] += n
+        nonlocal planned
+        planned += n
         if show:
-            progress(planned[0], len(scenarios))
+            progress(planned, len(scenarios))
 
     groups: dict[tuple, dict[tuple, list[int]]] = {}
     for i, s in enumerate(scenarios):
