@@ -1,6 +1,7 @@
 """The closed loop is reverse-differentiable and vmappable over its dynamic settings.
 
-Every loop of the person and robot stepping is a bounded scan, so ``jax.grad`` and
+Every loop of the person and robot stepping is a ``bounded.bounded_while``, which
+differentiates as a bounded scan (``tests/test_bounded.py``), so ``jax.grad`` and
 ``jax.vmap`` work over ``SimParams`` and the planner's ``Params`` through a batch of
 trajectories (``loop.simulate_batch``). Checked on the corridor of ``test_sim``:
 

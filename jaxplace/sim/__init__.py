@@ -5,6 +5,7 @@
 * ``routines``: the ground-truth daily routine and the training sequences;
 * ``sampling``: test trajectories and training paths (host);
 * ``world``: environments padded into one batched ``World`` of cached tables;
+* ``bounded``: bounded while loops (early exit evaluated, a scan differentiated);
 * ``motion``: bodies moving along the grid graph;
 * ``person``: the simulated person and what the robot observes;
 * ``dynamics``: the robot's pluggable motion backend (``KINEMATIC``);

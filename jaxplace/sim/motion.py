@@ -6,8 +6,8 @@ travelled is accounted exactly (edges of ``r`` or ``r*sqrt(2)``) and a target ch
 mid-edge turns the body around only if that is shorter. The simulated person and the
 kinematic robot (``dynamics.KINEMATIC``) both move this way.
 
-``advance`` is a bounded loop (``max_moves`` iterations, static), so it is
-reverse-differentiable: the position along an edge is a smooth function of the
+``advance`` is a bounded loop (``bounded.bounded_while``, at most ``max_moves``
+iterations, static), so it is reverse-differentiable: the position along an edge is a smooth function of the
 distance moved, and which edge the body is on is piecewise constant.
 """
 
@@ -20,6 +20,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float, Int
 
 from jaxplace.grid import NEIGHBOURS, STEP_CELLS
+from jaxplace.sim.bounded import bounded_while
 from jaxplace.sim.world import EnvWorld, cell_dist, step_towards
 
 _EPS = 1e-6  # metres
@@ -65,22 +66,6 @@ def heading(state: EdgeState) -> Float[Array, ""]:
     """Heading of the current edge (SPEC 1 frame); 0 at rest."""
     d = (state.next - state.cell).astype(jnp.float32)
     return jnp.arctan2(d[0], d[1])
-
-
-def bounded_while(cond, body, carry, max_iterations: int):
-    """``lax.while_loop(cond, body, carry)`` cut at ``max_iterations`` (static): a
-    ``fori_loop`` of fixed length whose iterations apply ``body`` only where ``cond``
-    holds, so the result is the while loop's whenever it ends within the bound, and
-    it is reverse-differentiable (a fixed-length loop is a scan). Returns the carry
-    and whether ``cond`` still held at the end (the bound was too small)."""
-
-    def masked(_, c):
-        live = cond(c)
-        new = body(c)
-        return jax.tree_util.tree_map(lambda x, y: jnp.where(live, x, y), new, c)
-
-    carry = jax.lax.fori_loop(0, max_iterations, masked, carry)
-    return carry, cond(carry)
 
 
 def advance(
@@ -154,7 +139,6 @@ def advance(
 __all__ = [
     "EdgeState",
     "advance",
-    "bounded_while",
     "distance_to",
     "edge_position",
     "heading",

@@ -20,7 +20,8 @@ import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float, Int, UInt32
 
 from jaxplace.planner import Observation
-from jaxplace.sim.motion import EdgeState, advance, bounded_while, heading, nearest_cell, rest_at
+from jaxplace.sim.bounded import bounded_while
+from jaxplace.sim.motion import EdgeState, advance, heading, nearest_cell, rest_at
 from jaxplace.sim.world import EnvWorld
 
 _T_EPS = 1e-6  # s

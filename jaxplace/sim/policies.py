@@ -42,7 +42,7 @@ from jaxplace.grid import NEIGHBOURS, STEP_CELLS
 from jaxplace.params import Params
 from jaxplace.planner import Observation, Plan
 from jaxplace.sim import qlearning
-from jaxplace.sim.motion import bounded_while
+from jaxplace.sim.bounded import bounded_while
 from jaxplace.sim.world import EnvWorld, cell_dist, step_towards
 
 

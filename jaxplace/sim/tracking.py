@@ -53,12 +53,12 @@ from __future__ import annotations
 
 import math
 
-import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float, Int
 
 from jaxplace.grid import NEIGHBOURS, STEP_CELLS
 from jaxplace.sim import motion
+from jaxplace.sim.bounded import bounded_while
 from jaxplace.sim.world import EnvWorld, index_of, step_towards, table_dist
 
 _EPS = 1e-9  # m^2, below which a squared length counts as 0
@@ -130,14 +130,14 @@ def straight_run(
     start = jnp.where(on_edge, carrot.next, carrot.cell)
     run0 = jnp.where(on_edge, carrot.length - carrot.progress, 0.0)
 
-    def body(_, c):
-        cell, run, going = c
+    def body(c):
+        cell, run, _ = c
         k = step_towards(world, cell, target)
         kk = jnp.maximum(k, 0)
-        same = going & (k >= 0) & jnp.all(nb[kk] == way)
+        same = (k >= 0) & jnp.all(nb[kk] == way)
         return jnp.where(same, cell + way, cell), run + jnp.where(same, step_len[kk], 0.0), same
 
-    _, run, _ = jax.lax.fori_loop(0, max_steps, body, (start, run0, jnp.array(True)))
+    (_, run, _), _ = bounded_while(lambda c: c[2], body, (start, run0, jnp.array(True)), max_steps)
     w = way.astype(jnp.float32)
     unit = jnp.stack([w[1], w[0]]) / jnp.maximum(jnp.sqrt(jnp.sum(w * w)), 1.0)
     return run, unit
