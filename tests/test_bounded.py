@@ -5,10 +5,12 @@ Checked on a loop with a known answer, ``x <- a * x + b`` while ``x < limit``, w
 ``vmap``, the case ``jax.closure_convert`` leaves in the closure):
 
 * evaluated, it equals a plain Python while loop cut at the bound, in every lane of
-  a ``vmap``, and reports the lanes the bound cut short;
+  a ``vmap``, with bounds within, at and past its inline iterations (the GPU's
+  choice, forced here on the CPU) and none, and reports the lanes the bound cut short;
 * the evaluated program is a ``while`` with no scan; its gradient program has the scan;
 * ``jax.grad`` and ``jax.jvp`` with respect to the start and to closed-over values
-  equal central finite differences, also under ``vmap``.
+  equal central finite differences, also under ``vmap``;
+* compiled for the CPU, the platform's choice runs no iteration inline.
 """
 
 from __future__ import annotations
@@ -17,12 +19,12 @@ import jax
 import jax.numpy as jnp
 import pytest
 
-from jaxplace.sim.bounded import bounded_while
+from jaxplace.sim.bounded import INLINE, bounded_while
 
 BOUND = 6
 
 
-def loop(x0, a, b, limit):
+def loop(x0, a, b, limit, bound=BOUND, inline=None):
     """``(x, iterations)`` at the end, and whether the bound cut it short."""
 
     def cond(c):
@@ -31,12 +33,12 @@ def loop(x0, a, b, limit):
     def body(c):
         return a * c[0] + b, c[1] + 1
 
-    return bounded_while(cond, body, (jnp.asarray(x0, jnp.float32), jnp.int32(0)), BOUND)
+    return bounded_while(cond, body, (jnp.asarray(x0, jnp.float32), jnp.int32(0)), bound, inline)
 
 
-def reference(x0, a, b, limit):
+def reference(x0, a, b, limit, bound=BOUND):
     x, k = float(x0), 0
-    while x < limit and k < BOUND:
+    while x < limit and k < bound:
         x, k = a * x + b, k + 1
     return x, k, x < limit
 
@@ -45,13 +47,15 @@ X0 = jnp.array([0.3, 1.0, 2.5, 9.0, 0.01, 5.5], jnp.float32)
 LIMITS = jnp.array([4, 4, 30, 8, 1000, 6], jnp.int32)  # lane 4 runs into the bound
 
 
-def test_values_equal_a_python_while_loop_in_every_lane():
-    (x, k), short = jax.jit(jax.vmap(lambda x0, lim: loop(x0, 1.5, 0.5, lim)))(X0, LIMITS)
+@pytest.mark.parametrize("inline", [None, 0, INLINE])  # the platform's choice, and each one forced
+@pytest.mark.parametrize("bound", [1, INLINE, BOUND])  # within, at and past the inline iterations
+def test_values_equal_a_python_while_loop_in_every_lane(bound, inline):
+    (x, k), short = jax.jit(jax.vmap(lambda x0, lim: loop(x0, 1.5, 0.5, lim, bound, inline)))(X0, LIMITS)
     for i in range(len(X0)):
-        rx, rk, rshort = reference(X0[i], 1.5, 0.5, int(LIMITS[i]))
+        rx, rk, rshort = reference(X0[i], 1.5, 0.5, int(LIMITS[i]), bound)
         assert int(k[i]) == rk and bool(short[i]) == rshort
         assert float(x[i]) == pytest.approx(rx, rel=1e-6)
-    assert bool(short[4]) and not bool(short[0])
+    assert bool(short[4]) and not bool(short[3])
 
 
 def test_evaluated_is_a_while_loop_and_its_gradient_a_scan():
@@ -93,3 +97,16 @@ def test_gradient_under_vmap_with_integer_tracers_closed_over():
     g = float(jax.jit(jax.grad(total))(jnp.float32(0.5)))
     assert g == pytest.approx(central(jax.jit(total), 0.5), rel=2e-2)
     assert g > 0  # each iteration adds b, and most lanes iterate
+
+
+@pytest.mark.skipif(jax.default_backend() != "cpu", reason="checks the CPU lowering")
+def test_cpu_lowering_has_no_inline_iterations():
+    def compiled_sines(inline):
+        def f(x):
+            return bounded_while(lambda c: c < 100.0, lambda c: 1.5 * c + jnp.sin(c), x, BOUND, inline)[0]
+
+        return jax.jit(f).lower(jnp.float32(1.0)).compile().as_text().count("sine(")
+
+    # one sine in the while loop's body, and one more per inline iteration
+    assert compiled_sines(0) == 1 and compiled_sines(INLINE) == 1 + INLINE
+    assert compiled_sines(None) == 1  # the platform's choice: none on a CPU
