@@ -1,15 +1,16 @@
 #!/usr/bin/env bash
-# The GPU figures of BENCHMARKS.md, the ones still "not measured yet" first, then those
-# measured on an H200 only (their targets name an H100), each bounded by `timeout` so
-# that one slow benchmark cannot take the others' time.
+# The GPU figures of BENCHMARKS.md, each bounded by `timeout` so that one slow benchmark
+# cannot take the others' time: first the closed-loop figures measured before the
+# evaluated inner loops ran their first iterations inline on a GPU (sim.bounded), then
+# tune (measured on an H200 only; its target names an H100), then the rest.
 # Run from the repository root on a machine with one GPU (jax with CUDA, mujoco and
 # mujoco-mjx installed):
 #   experiments/gpu_figures.sh [OUT_DIR]        (default experiments/results)
 # Every benchmark writes its JSON (with the machine record: device, host, versions,
 # load average) into OUT_DIR and its log beside it as log_<name>.txt; a benchmark that
 # fails or runs out of time leaves the others' files in place (bench_mjx and bench_tune
-# also keep their finished parts). At most about 13 minutes in all; ONLY="loop sweep
-# plain" and ONLY="evaluate physics tune" (names below) split it into two calls of a
+# also keep their finished parts). At most about 13 minutes in all; ONLY="evaluate loop
+# sweep" and ONLY="tune plain physics" (names below) split it into two calls of a
 # lent machine that stops a command after 10 minutes.
 #
 #   loop      issue "MJX robots": closed loop, MJX against kinematic robots (section 5)
@@ -24,7 +25,7 @@ mkdir -p "$out"
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader || true
 python3 -c "import jax; print('jax', jax.__version__, jax.devices())"
 
-only=" ${ONLY:-loop sweep plain evaluate physics tune} "
+only=" ${ONLY:-evaluate loop sweep tune plain physics} "
 
 run() {
     local limit=$1 name=$2
@@ -37,14 +38,14 @@ run() {
     echo "=== $name: exit $rc $(date +%T)"
 }
 
+run 90 evaluate python3 experiments/bench_evaluate.py --trajectories 100000 --chunk 50000 --repeat 2 \
+    --out "$out/bench_evaluate_gpu_100k.json"
 run 240 loop python3 experiments/bench_mjx.py --skip physics,backend --trajectories 16384 --chunk 16384 \
     --max-time 600 --substeps 4,1 --repeat 2 --out "$out/bench_mjx_gpu_loop.json"
 run 120 sweep python3 experiments/bench_sweep.py --envs home_0,home_1,home_2,home_3,home_4,home_5,home_6,home_7 \
     --trajectories 1024 --max-time 600 --chunk 16384 --out "$out/bench_sweep_gpu.json"
-run 60 plain python3 experiments/bench_plain_calls.py --reps 30 --out "$out/bench_plain_calls_gpu.json"
-run 90 evaluate python3 experiments/bench_evaluate.py --trajectories 100000 --chunk 50000 --repeat 2 \
-    --out "$out/bench_evaluate_gpu_100k.json"
-run 100 physics python3 experiments/bench_mjx.py --skip loop --batches 1024,8192,32768 --steps 1000 \
-    --c-steps 100 --backend-steps 100 --repeat 3 --out "$out/bench_mjx_gpu_physics.json"
 run 150 tune python3 experiments/bench_tune.py --trajectories 64,256,1024 --lanes 16 --repeats 3 \
     --out "$out/bench_tune_gpu.json"
+run 60 plain python3 experiments/bench_plain_calls.py --reps 30 --out "$out/bench_plain_calls_gpu.json"
+run 100 physics python3 experiments/bench_mjx.py --skip loop --batches 1024,8192,32768 --steps 1000 \
+    --c-steps 100 --backend-steps 100 --repeat 3 --out "$out/bench_mjx_gpu_physics.json"
