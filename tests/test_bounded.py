@@ -10,7 +10,8 @@ Checked on a loop with a known answer, ``x <- a * x + b`` while ``x < limit``, w
 * the evaluated program is a ``while`` with no scan; its gradient program has the scan;
 * ``jax.grad`` and ``jax.jvp`` with respect to the start and to closed-over values
   equal central finite differences, also under ``vmap``;
-* compiled for the CPU, the platform's choice runs no iteration inline.
+* lowered for the CPU the platform's choice runs no iteration inline, lowered for a
+  GPU ``INLINE`` (lowering needs no GPU).
 """
 
 from __future__ import annotations
@@ -99,14 +100,16 @@ def test_gradient_under_vmap_with_integer_tracers_closed_over():
     assert g > 0  # each iteration adds b, and most lanes iterate
 
 
-@pytest.mark.skipif(jax.default_backend() != "cpu", reason="checks the CPU lowering")
-def test_cpu_lowering_has_no_inline_iterations():
-    def compiled_sines(inline):
+def test_platform_choice_runs_inline_iterations_off_the_cpu_only():
+    def lowered_sines(inline, platform):
         def f(x):
             return bounded_while(lambda c: c < 100.0, lambda c: 1.5 * c + jnp.sin(c), x, BOUND, inline)[0]
 
-        return jax.jit(f).lower(jnp.float32(1.0)).compile().as_text().count("sine(")
+        lowered = jax.jit(f).trace(jnp.float32(1.0)).lower(lowering_platforms=(platform,))
+        return lowered.as_text().count("stablehlo.sine")
 
     # one sine in the while loop's body, and one more per inline iteration
-    assert compiled_sines(0) == 1 and compiled_sines(INLINE) == 1 + INLINE
-    assert compiled_sines(None) == 1  # the platform's choice: none on a CPU
+    for platform in ("cpu", "cuda"):
+        assert lowered_sines(0, platform) == 1 and lowered_sines(INLINE, platform) == 1 + INLINE
+    assert lowered_sines(None, "cpu") == 1  # the platform's choice: none on a CPU
+    assert lowered_sines(None, "cuda") == 1 + INLINE  # and INLINE on a GPU

@@ -32,6 +32,8 @@ import jax.extend
 import jax.numpy as jnp
 from jaxtyping import Array, Bool
 
+INLINE = 2  # iterations an evaluated ``bounded_while`` runs before its ``while_loop``, off the CPU
+
 
 def bounded_while(cond, body, carry, max_iterations: int, inline: int | None = None) -> tuple[object, Bool[Array, ""]]:
     """``lax.while_loop(cond, body, carry)`` cut at ``max_iterations`` (static).
@@ -63,9 +65,6 @@ def _explicit(fun, carry):
         return jax.tree_util.tree_unflatten(out_tree, run(*jax.tree_util.tree_leaves(c)))
 
     return f, tuple(jnp.asarray(c) for c in closed.consts)  # numpy constants as jax arrays
-
-
-INLINE = 2  # iterations an evaluated ``bounded_while`` runs before its ``while_loop``, off the CPU
 
 
 def _masked_step(cond_fn, body_fn, cond_consts, body_consts, c):

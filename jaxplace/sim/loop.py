@@ -30,8 +30,8 @@ so results do not depend on batching or chunking.
 
 **Settings.** ``params`` (the planner's ``Params``) and ``sim`` (``SimParams``) are
 dynamic pytrees: ``jax.vmap`` and ``jax.grad`` over them work through a batch of
-trajectories (every inner loop is a ``bounded.bounded_while``, which differentiates as a bounded
-scan, or is unrolled);
+trajectories (every inner loop is a ``bounded.bounded_while``, which differentiates
+as a bounded scan, or is unrolled);
 ``static`` (``SimStatic``), the policies and the dynamics backend are static.
 
 **Gradients.** The metrics are piecewise smooth in the dynamic settings: positions

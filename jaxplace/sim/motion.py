@@ -7,8 +7,9 @@ mid-edge turns the body around only if that is shorter. The simulated person and
 kinematic robot (``dynamics.KINEMATIC``) both move this way.
 
 ``advance`` is a bounded loop (``bounded.bounded_while``, at most ``max_moves``
-iterations, static), so it is reverse-differentiable: the position along an edge is a smooth function of the
-distance moved, and which edge the body is on is piecewise constant.
+iterations, static), so it is reverse-differentiable: the position along an edge is
+a smooth function of the distance moved, and which edge the body is on is piecewise
+constant.
 """
 
 from __future__ import annotations
