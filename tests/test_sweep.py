@@ -16,8 +16,6 @@ import os
 import signal
 import subprocess
 import sys
-import threading
-import time
 from pathlib import Path
 
 import pytest
@@ -64,10 +62,28 @@ def base(tmp_path_factory):
     return d
 
 
+WATCHER = """
+import os, signal, sys, time
+path, pid, lines = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
+deadline = time.monotonic() + 600
+while time.monotonic() < deadline:
+    try:
+        with open(path, "rb") as f:
+            if f.read().count(b"\\n") > lines:
+                break
+    except FileNotFoundError:
+        pass
+    time.sleep(0.002)
+os.kill(pid, signal.SIGKILL)
+"""
+
+
 class Killed:
-    """A sweep started as a subprocess and killed with SIGKILL by a watcher thread as
-    soon as the rows of its first combination are in ``results.csv`` (it runs while
-    the in-process sweep compiles, so the two compilations overlap)."""
+    """A sweep started as a subprocess and killed with SIGKILL as soon as the rows of
+    its first combination are in ``results.csv`` (it runs while the in-process sweep
+    compiles, so the two compilations overlap). The watcher is a process of its own,
+    not a thread of this one, so that its reaction does not wait for this process's
+    interpreter lock while it compiles and traces."""
 
     def __init__(self, base: Path):
         self.out = base / "killed"
@@ -77,30 +93,22 @@ class Killed:
         self.proc = subprocess.Popen(
             [*cmd, *CHUNK, "--quiet"], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
         )
-        self.thread = threading.Thread(target=self._watch, daemon=True)
-        self.thread.start()
-
-    def _watch(self):
-        deadline = time.monotonic() + 600
-        while time.monotonic() < deadline and self.proc.poll() is None:
-            if self.csv.exists() and self.csv.read_bytes().count(b"\n") > len(APPROACHES):
-                break
-            time.sleep(0.005)
-        self.proc.send_signal(signal.SIGKILL)
-        self.proc.wait()
+        watch = [sys.executable, "-c", WATCHER, str(self.csv), str(self.proc.pid), str(len(APPROACHES))]
+        self.watcher = subprocess.Popen(watch)
 
     def join(self) -> int:
-        self.thread.join(timeout=600)
-        return self.proc.returncode
+        self.watcher.wait(timeout=600)
+        return self.proc.wait(timeout=600)
 
 
 @pytest.fixture(scope="module")
 def killed(base):
     k = Killed(base)
     yield k
-    if k.proc.poll() is None:
-        k.proc.kill()
-        k.proc.wait()
+    for p in (k.watcher, k.proc):
+        if p.poll() is None:
+            p.kill()
+            p.wait()
 
 
 @pytest.fixture(scope="module")
