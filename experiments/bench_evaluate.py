@@ -38,9 +38,9 @@ def main(argv=None) -> int:
     import jax
     import numpy as np
 
+    from jaxplace.core.interaction import learn_interaction
+    from jaxplace.core.planner import make_model
     from jaxplace.evaluation import inputs
-    from jaxplace.interaction import learn_interaction
-    from jaxplace.planner import make_model
     from jaxplace.sim import qlearning, routines, sampling
     from jaxplace.sim.driver import simulate
     from jaxplace.sim.metrics import METRICS

@@ -33,7 +33,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from machine import record  # noqa: E402
 
 import jaxplace as jp  # noqa: E402
-from jaxplace import geodesic, grid  # noqa: E402
+from jaxplace.base import grid
+from jaxplace.core import geodesic  # noqa: E402
 from jaxplace.envs.maze import perfect_maze as _perfect_maze  # noqa: E402
 
 NB = grid.NEIGHBOURS

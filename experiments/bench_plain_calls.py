@@ -42,7 +42,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from machine import load_average, record  # noqa: E402
 
 import jaxplace as jp  # noqa: E402
-from jaxplace import candidates  # noqa: E402
+from jaxplace.core import candidates  # noqa: E402
 
 
 def first_call(fn) -> float:

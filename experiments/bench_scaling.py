@@ -5,7 +5,7 @@ on (compilation excluded: every timed call is the second of its shapes):
 
 1. devices: the default evaluation's closed loop (8 built-in homes, 6 approaches) on
    ``--trajectories`` trajectories, sharded over 1, 2, 4 and 8 devices
-   (``jaxplace.devices``); trajectories per second and the scaling efficiency against
+   (``jaxplace.base.devices``); trajectories per second and the scaling efficiency against
    one device of the same run. On a CPU the devices are forced host devices sharing
    the machine's cores (``--xla_force_host_platform_device_count``, set here before
    JAX starts), so this measures the sharding's overhead, not more compute.
@@ -114,8 +114,8 @@ def _leaves(res):
 def random_scene(side: int, objects: int, seed: int):
     import numpy as np
 
-    from jaxplace import grid
-    from jaxplace.planner import make_scene
+    from jaxplace.base import grid
+    from jaxplace.core.planner import make_scene
 
     rng = np.random.default_rng(seed)
     free = rng.random((side, side)) >= 0.1
@@ -144,7 +144,7 @@ def plan_cost(side: int, objects: int) -> dict:
 
 
 def world_cost(side: int) -> dict:
-    from jaxplace import grid
+    from jaxplace.base import grid
     from jaxplace.formats.environment import Environment
     from jaxplace.sim.world import build_world
 

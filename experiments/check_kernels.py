@@ -1,4 +1,4 @@
-"""Bit-for-bit check of the raster kernel (``jaxplace/raster.py``) against the XLA line
+"""Bit-for-bit check of the raster kernel (``jaxplace/core/raster.py``) against the XLA line
 sweeps on the current device: CI has no GPU, so this is where the compiled kernel is
 checked (the tests check the same kernel in Pallas's interpreter).
 
@@ -17,7 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from jaxplace import geodesic  # noqa: E402
+from jaxplace.core import geodesic  # noqa: E402
 from jaxplace.envs.maze import perfect_maze  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))

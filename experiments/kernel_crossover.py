@@ -20,7 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from jaxplace import geodesic  # noqa: E402
+from jaxplace.core import geodesic  # noqa: E402
 from jaxplace.envs.maze import perfect_maze  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Example: one `jaxplace evaluate` split over several processes (hosts), each with its
-# local devices (jaxplace.devices.initialize_from_env reads the environment below).
+# local devices (jaxplace.base.devices.initialize_from_env reads the environment below).
 # Every process builds the same setup, simulates its share of the trajectories and
 # writes OUT.shards/part-I-of-N.npz; process 0 merges them into OUT, the same files a
 # run of one process writes. OUT must be on a file system all processes see.

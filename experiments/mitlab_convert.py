@@ -20,10 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
+from jaxplace.core.interaction import CLASSES
 from jaxplace.datasets import mitlab
 from jaxplace.formats import floorplan
 from jaxplace.formats.environment import default_waypoints
-from jaxplace.interaction import CLASSES
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV_JSON = ROOT / "jaxplace" / "envs" / "data" / "mitlab1.json"
@@ -52,7 +52,7 @@ def check(conv: floorplan.Conversion) -> float:
     object-to-object geodesic distance (m)."""
     import jax.numpy as jnp
 
-    from jaxplace.geodesic import geodesic_distance
+    from jaxplace.core.geodesic import geodesic_distance
 
     env = conv.env
     assert env.free[env.obj_cell[:, 0], env.obj_cell[:, 1]].all(), "object on a blocked cell"
@@ -99,7 +99,7 @@ def heatmap_figure(out: Path) -> dict:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from jaxplace.interaction import learn_interaction
+    from jaxplace.core.interaction import learn_interaction
     from jaxplace.sim.routines import training_sequences
 
     real, gen = mitlab.interaction_model(), learn_interaction(training_sequences(0))

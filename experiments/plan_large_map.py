@@ -6,7 +6,7 @@ scenarios on it (different person cells, headings and speeds), written as one
 scenario file and planned by ``jaxplace plan`` in a fresh subprocess, twice in that
 process (the second call warm). The child reports both times, its peak resident
 memory (``resource.getrusage``) and the chunk budget it planned with
-(``formats.scenario.chunk_budget``). A benchmark, not a test.
+(``evaluation.planning.chunk_budget``). A benchmark, not a test.
 
 Usage: ``python experiments/plan_large_map.py [--size 1024] [--objects 64]
 [--scenarios 4] [--out results.json]``.
@@ -27,7 +27,7 @@ from machine import record
 CHILD = r"""
 import json, resource, sys, time
 from jaxplace.cli import main
-from jaxplace.formats.scenario import chunk_budget, field_bytes
+from jaxplace.evaluation.planning import chunk_budget, field_bytes
 f, out = sys.argv[1], sys.argv[2]
 times = []
 for _ in range(2):

@@ -1,5 +1,5 @@
 """Sweeps the raster kernel needs, counted with a plain numpy model of its sweeps
-(no GPU needed): for each schedule in ``jaxplace.raster.SCHEDULES``, on random 64x64
+(no GPU needed): for each schedule in ``jaxplace.core.raster.SCHEDULES``, on random 64x64
 maps with 14 sources (as in bench_geodesic), the number of sweeps until the last
 change and until the stop rule holds (the sweeps since the last change have relaxed
 all eight moves). The model's fields are checked against scipy's Dijkstra.
@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from jaxplace import raster  # noqa: E402
+from jaxplace.core import raster  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_geodesic import random_map, scipy_graph, sources_on  # noqa: E402

@@ -1,6 +1,6 @@
 """Schedule variants of the distance transform on the current device (notes for
-BENCHMARKS.md, which set the defaults in ``jaxplace/geodesic.py`` and
-``jaxplace/raster.py``).
+BENCHMARKS.md, which set the defaults in ``jaxplace/core/geodesic.py`` and
+``jaxplace/core/raster.py``).
 
 A variant is ``xla:BAND:COLUMN_PASS:SWEEP`` (the line sweeps: in-line band, how the
 column pass reaches the columns, how a pass runs its sweeps) or
@@ -23,7 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from jaxplace import geodesic, raster  # noqa: E402
+from jaxplace.core import geodesic, raster  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_geodesic import median_time, random_map, sources_on  # noqa: E402

@@ -115,8 +115,8 @@ def prediction_by_phase(su, defaults: dict, tuned: dict, seed: int) -> dict:
     import jax
     import jax.numpy as jnp
 
+    from jaxplace.core.planner import plan
     from jaxplace.evaluation import surrogate
-    from jaxplace.planner import plan
 
     n_max = su.protocol.static.n_max
     n_cand = surrogate.candidate_count(su.world, su.model, range(len(su.envs)))

@@ -8,7 +8,8 @@ here. The file formats (``jaxplace.formats``), datasets (``jaxplace.datasets``,
 live in their own packages and are imported only when used.
 """
 
-from jaxplace.belief import (
+from jaxplace.base.grid import NEIGHBOURS, allowed_moves, components
+from jaxplace.core.belief import (
     belief_sequence,
     first_belief,
     first_belief_log,
@@ -19,8 +20,8 @@ from jaxplace.belief import (
     significant,
     soft_significant,
 )
-from jaxplace.candidates import Candidates, Pruning, prune
-from jaxplace.geodesic import (
+from jaxplace.core.candidates import Candidates, Pruning, prune
+from jaxplace.core.geodesic import (
     DEFAULT_RELAXATION,
     Relaxation,
     geodesic_distance,
@@ -28,8 +29,7 @@ from jaxplace.geodesic import (
     shortest_path,
     step_field,
 )
-from jaxplace.grid import NEIGHBOURS, allowed_moves, components
-from jaxplace.interaction import (
+from jaxplace.core.interaction import (
     ACTIVITIES,
     CLASSES,
     NUM_CLASSES,
@@ -42,8 +42,8 @@ from jaxplace.interaction import (
     transition_operator,
     uniform_interaction,
 )
-from jaxplace.params import N_MAX, FieldConfig, Params, Temperatures
-from jaxplace.planner import (
+from jaxplace.core.params import N_MAX, FieldConfig, Params, Temperatures
+from jaxplace.core.planner import (
     Fields,
     Model,
     Observation,
@@ -62,9 +62,29 @@ from jaxplace.planner import (
     snap_index,
     static_sizes,
 )
-from jaxplace.relaxed import SoftPlan, soft_plan
-from jaxplace.utility import horizon_coefficients, inverse_distance, object_weights, select_target, utility_map
+from jaxplace.core.relaxed import SoftPlan, soft_plan
+from jaxplace.core.utility import horizon_coefficients, inverse_distance, object_weights, select_target, utility_map
 
 __version__ = "0.1.0"
 
 __all__ = [n for n in dir() if not n.startswith("_")]
+
+
+def _short_paths() -> None:
+    """``jaxplace.<name>`` for every module of ``base`` and ``core``: the short import
+    paths (``from jaxplace.planner import plan``, ``import jaxplace.geodesic``) name
+    the very module objects of ``jaxplace.core.planner`` and ``jaxplace.core.geodesic``."""
+    import importlib
+    import sys
+
+    for layer, names in (
+        ("base", ("errors", "grid", "padding", "devices", "entry")),
+        ("core", ("geodesic", "raster", "interaction", "params", "belief", "utility", "candidates", "planner", "relaxed")),
+    ):
+        for name in names:
+            module = importlib.import_module(f"jaxplace.{layer}.{name}")
+            sys.modules.setdefault(f"jaxplace.{name}", module)
+            globals().setdefault(name, module)
+
+
+_short_paths()

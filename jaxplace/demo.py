@@ -43,9 +43,9 @@ class DemoResult(NamedTuple):
 
 def demo_model():
     """The interaction model learned from the demo routines, with the default ``h``."""
+    from jaxplace.core.interaction import learn_interaction
+    from jaxplace.core.planner import make_model
     from jaxplace.envs import read_data_json
-    from jaxplace.interaction import learn_interaction
-    from jaxplace.planner import make_model
 
     routines = read_data_json("demo_routines.json")
     return make_model(learn_interaction(routines["sequences"], float(routines["alpha"])))
@@ -56,7 +56,7 @@ def _path_cells(free, resolution: float, source, start) -> np.ndarray:
     import jax
     import jax.numpy as jnp
 
-    from jaxplace import geodesic
+    from jaxplace.core import geodesic
 
     def path(free, r, source, start, max_len):
         dist = geodesic.geodesic_distance(free, source[None], r)[0]
@@ -77,10 +77,10 @@ def compute_demo() -> DemoResult:
     """Plan for the demo scene on the default apartment."""
     import jax
 
+    from jaxplace.core.params import FieldConfig, Params
+    from jaxplace.core.planner import make_observation, plan_with_utility, prepare, static_sizes
     from jaxplace.envs import default_environment
     from jaxplace.formats.environment import to_scene
-    from jaxplace.params import FieldConfig, Params
-    from jaxplace.planner import make_observation, plan_with_utility, prepare, static_sizes
 
     env = default_environment()
     names = list(env.obj_name)

@@ -13,7 +13,7 @@ import pytest
 
 import jaxplace
 from jaxplace.cli import main
-from jaxplace.interaction import CLASSES, uniform_interaction
+from jaxplace.core.interaction import CLASSES, uniform_interaction
 
 ROOT = Path(__file__).resolve().parent.parent
 DATA = Path(__file__).parent / "data"

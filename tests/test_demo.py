@@ -7,8 +7,8 @@ import pytest
 
 import jaxplace as jp
 from jaxplace import envs
-from jaxplace.errors import InputError
-from jaxplace.interaction import ACTIVITIES, ACTIVITY_OF, CLASSES
+from jaxplace.base.errors import InputError
+from jaxplace.core.interaction import ACTIVITIES, ACTIVITY_OF, CLASSES
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import jaxplace as jp
-from jaxplace.entry import any_tracer, entry_point, traces
+from jaxplace.base.entry import any_tracer, entry_point, traces
 
 H = W = 12
 

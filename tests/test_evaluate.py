@@ -17,7 +17,8 @@ import scipy.special
 import scipy.stats
 from test_sim import WAYPOINTS, corridor_env, flat_env  # noqa: I001  (tests/ is on sys.path)
 
-from jaxplace.evaluation import cli as evaluate
+from jaxplace.cli import evaluate
+from jaxplace.cli import main as cli_main
 from jaxplace.evaluation.report import OUTPUT_FILES
 from jaxplace.sim.metrics import METRICS
 from jaxplace.sim.policies import APPROACHES
@@ -49,7 +50,7 @@ def read_csv(path: Path) -> list[dict]:
 
 def test_evaluate_writes_consistent_tables(env_dir, tmp_path):
     out = tmp_path / "out"
-    rc = evaluate.main(["--envs", str(env_dir), "--trajectories", "6", "--seed", "3", "--out", str(out), *FAST])
+    rc = cli_main(["evaluate", "--envs", str(env_dir), "--trajectories", "6", "--seed", "3", "--out", str(out), *FAST])
     assert rc == 0
     assert sorted(p.name for p in out.iterdir()) == sorted(OUTPUT_FILES)
     rows = read_csv(out / "per_trajectory.csv")
@@ -87,7 +88,7 @@ def test_same_seed_same_files(env_dir, tmp_path):
     for name in ("o1", "o2"):
         out = tmp_path / name
         args = ["--envs", str(env_dir), "--trajectories", "4", "--seed", "5", "--out", str(out), *FAST]
-        assert evaluate.main(args) == 0
+        assert cli_main(["evaluate", *args]) == 0
         outs.append((out / "per_trajectory.csv").read_text())
     assert outs[0] == outs[1]
 
@@ -143,7 +144,7 @@ def test_bad_environment_exits_2_naming_file_and_field(case, tmp_path, capsys):
     obj, field, words = BAD_ENVS[case]
     path = _bad_env(tmp_path, case, obj)
     out = tmp_path / "out"
-    rc = evaluate.main(["--envs", str(path), "--trajectories", "2", "--out", str(out), *FAST])
+    rc = cli_main(["evaluate", "--envs", str(path), "--trajectories", "2", "--out", str(out), *FAST])
     err = capsys.readouterr().err.strip()
     assert rc == 2
     assert len(err.splitlines()) == 1
@@ -175,7 +176,7 @@ def test_nonsense_flag_exits_2_naming_the_flag(case, env_dir, tmp_path, capsys):
     flags, field = BAD_FLAGS[case]
     out = tmp_path / "out"
     base = ["--envs", str(env_dir), "--trajectories", "2", "--out", str(out), "--quiet"]
-    rc = evaluate.main(base + flags)
+    rc = cli_main(["evaluate", *base, *flags])
     err = capsys.readouterr().err.strip()
     assert rc == 2
     assert len(err.splitlines()) == 1
@@ -188,7 +189,7 @@ def test_failure_leaves_an_existing_output_folder_untouched(tmp_path, capsys):
     out = tmp_path / "out"
     out.mkdir()
     (out / "table1.md").write_text("old")
-    rc = evaluate.main(["--envs", str(path), "--out", str(out), *FAST])
+    rc = cli_main(["evaluate", "--envs", str(path), "--out", str(out), *FAST])
     assert rc == 2
     assert [p.name for p in out.iterdir()] == ["table1.md"] and (out / "table1.md").read_text() == "old"
     assert not any(p.name.startswith(".out.") for p in tmp_path.iterdir())
@@ -197,7 +198,7 @@ def test_failure_leaves_an_existing_output_folder_untouched(tmp_path, capsys):
 def test_out_is_a_file(env_dir, tmp_path, capsys):
     out = tmp_path / "taken"
     out.write_text("x")
-    rc = evaluate.main(["--envs", str(env_dir), "--out", str(out), *FAST])
+    rc = cli_main(["evaluate", "--envs", str(env_dir), "--out", str(out), *FAST])
     assert rc == 2 and "--out" in capsys.readouterr().err and out.read_text() == "x"
 
 

@@ -7,9 +7,9 @@ import json
 import numpy as np
 import pytest
 
-from jaxplace.errors import InputError
+from jaxplace.base.errors import InputError
+from jaxplace.core.interaction import CLASS_INDEX
 from jaxplace.formats import floorplan
-from jaxplace.interaction import CLASS_INDEX
 
 
 def _plan(tmp_path):

@@ -31,7 +31,7 @@ import numpy as np
 import pytest
 
 from jaxplace.cli import main
-from jaxplace.interaction import CLASSES, uniform_interaction
+from jaxplace.core.interaction import CLASSES, uniform_interaction
 
 ROOT = Path(__file__).resolve().parent.parent
 CASE_SECONDS = 45.0  # one case (the base scenario's programs are compiled before the cases)

@@ -12,9 +12,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from jaxplace.core.interaction import ACTIVITIES, ACTIVITY_OF, CLASSES
 from jaxplace.envs import generator as gen
 from jaxplace.formats.environment import default_waypoints, load_environment
-from jaxplace.interaction import ACTIVITIES, ACTIVITY_OF, CLASSES
 
 DATA = Path(gen.__file__).parent / "data"
 R = 0.25

@@ -23,7 +23,7 @@ from hypothesis import strategies as st
 from scipy.sparse.csgraph import connected_components
 
 import jaxplace
-from jaxplace import geodesic
+from jaxplace.core import geodesic
 from jaxplace.envs import maze
 
 # two MovingAI benchmark maps and their problems, shipped with the tests (see SOURCE.md there)

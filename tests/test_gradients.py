@@ -21,7 +21,7 @@ import pytest
 import reference as ref
 
 import jaxplace as jp
-from jaxplace.params import FieldConfig, Params
+from jaxplace.core.params import FieldConfig, Params
 
 LEAVES = ("eps_a", "eps_t", "alpha_a", "alpha_t", "f_update", "min_speed")
 BED, SOFA, CUP, CHAIR, TABLE = (ref.CLASSES.index(c) for c in ("bed", "sofa", "cup", "chair", "table"))

@@ -1,17 +1,16 @@
 """The package's layering, read from its source: every import of a jaxplace module,
 at module level and inside functions, goes down the layers (or stays in one), no two
-modules import each other through any chain, and no module takes a private name
-(``_x``) of another.
+modules import each other through any chain, no module takes a private name (``_x``)
+of another, and only the command line (``jaxplace/cli/``) parses arguments.
 
-Layers, bottom up (README, "Architecture"):
+Layers, bottom up, one folder (or top-level module) each (docs/architecture.md):
 
-0. ``errors``, ``grid``, ``padding``, ``devices``, ``entry``: what everything else stands on;
-1. the planner core: ``geodesic``, ``raster``, ``interaction``, ``params``, ``belief``,
-   ``utility``, ``candidates``, ``planner``, ``relaxed``;
-2. formats and data: ``formats.*``, ``envs.*``, ``datasets.*``;
-3. the simulation: ``sim.*``;
-4. the evaluation and tuning: ``evaluation.*``;
-5. the edge: ``cli``, ``demo``, ``plots.*``.
+0. ``base``: what everything else stands on;
+1. ``core``: the planner core;
+2. ``formats``, ``envs``, ``datasets``: host I/O and data;
+3. ``sim``: the closed-loop simulation;
+4. ``evaluation``: evaluation, sweeps, tuning, batched planning;
+5. ``cli``, ``plots``, ``demo``: the edge.
 """
 
 from __future__ import annotations
@@ -24,29 +23,16 @@ import pytest
 PACKAGE = Path(__file__).resolve().parents[1] / "jaxplace"
 
 LAYERS = {
-    "errors": 0,
-    "grid": 0,
-    "padding": 0,
-    "devices": 0,
-    "entry": 0,
-    "geodesic": 1,
-    "raster": 1,
-    "interaction": 1,
-    "params": 1,
-    "belief": 1,
-    "utility": 1,
-    "candidates": 1,
-    "planner": 1,
-    "relaxed": 1,
+    "base": 0,
+    "core": 1,
     "formats": 2,
     "envs": 2,
     "datasets": 2,
     "sim": 3,
     "evaluation": 4,
     "cli": 5,
-    "convert_plan": 5,
-    "demo": 5,
     "plots": 5,
+    "demo": 5,
 }
 
 
@@ -171,20 +157,46 @@ def test_no_private_names_across_modules():
     assert not bad, "\n".join(bad)
 
 
+def argparse_imports(path: Path) -> list[int]:
+    """Lines of ``path`` that import ``argparse`` (at module level or inside functions)."""
+    tree = ast.parse(path.read_text(), str(path))
+    lines = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import) and any(a.name.split(".")[0] == "argparse" for a in node.names):
+            lines.append(node.lineno)
+        elif isinstance(node, ast.ImportFrom) and (node.module or "").split(".")[0] == "argparse":
+            lines.append(node.lineno)
+    return lines
+
+
+def test_only_the_command_line_parses_arguments():
+    bad = []
+    for mod, path in modules().items():
+        if mod != "jaxplace.cli" and not mod.startswith("jaxplace.cli."):
+            bad += [f"{mod}:{line} imports argparse" for line in argparse_imports(path)]
+    assert not bad, "\n".join(bad)
+
+
 def test_the_checks_see_a_violation(tmp_path, monkeypatch):
-    """The walker finds imports inside functions, cycles and private names."""
+    """The walker finds imports inside functions, cycles, private names and argparse."""
     pkg = tmp_path / "jaxplace"
     (pkg / "sim").mkdir(parents=True)
+    (pkg / "base").mkdir(parents=True)
     (pkg / "__init__.py").write_text("")
-    (pkg / "grid.py").write_text("def f():\n    from jaxplace.sim import loop\n    return loop._x\n")
+    (pkg / "base" / "__init__.py").write_text("")
+    (pkg / "base" / "grid.py").write_text("def f():\n    from jaxplace.sim import loop\n    return loop._x\n")
     (pkg / "sim" / "__init__.py").write_text("")
-    (pkg / "sim" / "loop.py").write_text("from jaxplace.grid import _y\nimport jaxplace.grid\n")
+    (pkg / "sim" / "loop.py").write_text(
+        "from jaxplace.base.grid import _y\nimport jaxplace.base.grid\n\ndef g():\n    import argparse\n"
+    )
     monkeypatch.setattr(__import__(__name__), "PACKAGE", pkg)
     edges = graph()
-    assert edges["jaxplace.grid"] == {"jaxplace.sim.loop"} and edges["jaxplace.sim.loop"] == {"jaxplace.grid"}
+    assert edges["jaxplace.base.grid"] == {"jaxplace.sim.loop"} and edges["jaxplace.sim.loop"] == {"jaxplace.base.grid"}
     with pytest.raises(AssertionError, match="layer 0.*imports jaxplace.sim.loop"):
         test_imports_go_down_the_layers()
     with pytest.raises(pytest.fail.Exception, match="import cycle"):
         test_no_import_cycles()
     with pytest.raises(AssertionError, match=r"loop\._x"):
         test_no_private_names_across_modules()
+    with pytest.raises(AssertionError, match=r"jaxplace.sim.loop:5 imports argparse"):
+        test_only_the_command_line_parses_arguments()

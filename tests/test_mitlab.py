@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from jaxplace.base.errors import InputError
 from jaxplace.datasets import mitlab
-from jaxplace.errors import InputError
 
 GOOD = """Bathing,4/1/2003,20:41:35,21:32:50
 100,68,93
@@ -51,8 +51,8 @@ def test_parser_rejects_malformed(text, line):
 def test_mitlab1_objects_free_and_reachable():
     import jax.numpy as jnp
 
+    from jaxplace.core.geodesic import geodesic_distance
     from jaxplace.envs import builtin_names, load_builtin
-    from jaxplace.geodesic import geodesic_distance
 
     assert "mitlab1" in builtin_names()
     env = load_builtin("mitlab1")
@@ -68,7 +68,7 @@ def test_weeks_and_interaction_models():
     assert len(w1) + len(w2) == len(inst) and w1 and w2
     assert max(i.date for i in w1) < min(i.date for i in w2)
     assert {i.line for i in w1}.isdisjoint({i.line for i in w2})
-    from jaxplace.interaction import learn_interaction
+    from jaxplace.core.interaction import learn_interaction
     from jaxplace.sim.routines import training_sequences
 
     m = mitlab.interaction_model()

@@ -409,7 +409,7 @@ def test_importing_jaxplace_does_not_import_mujoco():
 def test_evaluate_with_mjx_records_the_backend_and_its_settings(tmp_path, closed_loop):
     from test_evaluate import write_env
 
-    from jaxplace.evaluation import cli as evaluate
+    from jaxplace.cli import main as cli_main
 
     d = tmp_path / "envs"
     d.mkdir()
@@ -417,7 +417,7 @@ def test_evaluate_with_mjx_records_the_backend_and_its_settings(tmp_path, closed
     write_env(d / "b_flat.json", flat_env(), WAYPOINTS[1])
     out = tmp_path / "out"
     args = ["--envs", str(d), "--trajectories", "4", "--out", str(out), "--set", "max_time=60", "--chunk", "4"]
-    rc = evaluate.main([*args, "--quiet", "--dynamics", "mjx", "--set", "base_accel=0.8"])
+    rc = cli_main(["evaluate", *args, "--quiet", "--dynamics", "mjx", "--set", "base_accel=0.8"])
     assert rc == 0
     record = json.loads((out / "table1.json").read_text())
     assert record["dynamics"] == "mjx"
@@ -427,10 +427,10 @@ def test_evaluate_with_mjx_records_the_backend_and_its_settings(tmp_path, closed
 
 
 def test_evaluate_refuses_an_unknown_dynamics(tmp_path, capsys):
-    from jaxplace.evaluation import cli as evaluate
+    from jaxplace.cli import main as cli_main
 
     out = tmp_path / "out"
-    assert evaluate.main(["--dynamics", "rocket", "--out", str(out), "--quiet"]) == 2
+    assert cli_main(["evaluate", "--dynamics", "rocket", "--out", str(out), "--quiet"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--dynamics" in err[0] and "rocket" in err[0] and "kinematic, mjx" in err[0]
     assert not out.exists()

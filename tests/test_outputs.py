@@ -78,11 +78,12 @@ def assert_old_or_new(out: Path) -> str:
 # a subprocess running ``jaxplace evaluate`` with the simulation and the tables stubbed
 STUBBED = """
 import sys
-from jaxplace.evaluation import cli, pipeline, report
+from jaxplace import cli
+from jaxplace.evaluation import pipeline, report
 report.output_files = lambda ev: {n: ('{"command": "jaxplace evaluate"}' if n == "table1.json" else "new " + n)
                                   for n in report.OUTPUT_FILES}
 pipeline.evaluate = lambda *a, **k: None
-sys.exit(cli.main(sys.argv[1:]))
+sys.exit(cli.main(["evaluate", *sys.argv[1:]]))
 """
 
 

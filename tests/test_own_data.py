@@ -24,15 +24,15 @@ import pytest
 from test_evaluate import FAST, read_csv  # noqa: I001  (tests/ is on sys.path)
 from test_sim import WAYPOINTS, corridor_env, flat_env
 
+from jaxplace.base.errors import InputError, Where
+from jaxplace.cli import main as cli_main
 from jaxplace.cli import main as jaxplace_main
-from jaxplace.errors import InputError, Where
-from jaxplace.evaluation import cli as evaluate_cli
+from jaxplace.core.interaction import CLASSES, learn_interaction
 from jaxplace.evaluation import inputs
 from jaxplace.evaluation.pipeline import evaluate
 from jaxplace.evaluation.report import output_files
 from jaxplace.formats import activity_log
 from jaxplace.formats import trajectories as tf
-from jaxplace.interaction import CLASSES, learn_interaction
 from jaxplace.sim.policies import APPROACHES
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "own_home"
@@ -165,7 +165,7 @@ def test_names_indices_and_csv_give_the_same_tables(files, replayed, tmp_path):
     for name in ("names.json", "index.json", "mixed.csv"):
         out = tmp_path / name
         args = ["--envs", str(files / "envs"), "--trajectories", str(files / name), "--out", str(out), *RUN]
-        assert evaluate_cli.main(args) == 0
+        assert cli_main(["evaluate", *args]) == 0
         assert (out / "per_trajectory.csv").read_text() == want, name
     # the parsers agree on the Recorded trajectories themselves
     env_list = envs()
@@ -205,7 +205,7 @@ def test_train_file_sets_i_as_learn_interaction_of_its_sequences(files, tmp_path
     assert data.training.sequences == TRAIN_CLASSES and data.training.name == "training file"
     out = tmp_path / "out"
     args = ["--envs", str(files / "envs"), "--trajectories", str(files / "names.json"), "--train", str(train)]
-    assert evaluate_cli.main([*args, "--out", str(out), *RUN]) == 0
+    assert cli_main(["evaluate", *args, "--out", str(out), *RUN]) == 0
     record = json.loads((out / "table1.json").read_text())
     assert record["interaction"]["matrix"] == np.round(learn_interaction(TRAIN_CLASSES), 6).tolist()
     assert record["interaction"]["name"] == "training file"
@@ -225,7 +225,7 @@ def test_interaction_file_is_used_instead_of_learning(files, replayed, tmp_path)
     path = write_json(tmp_path / "i.json", {"classes": order, "matrix": m[np.ix_(perm, perm)].tolist()})
     out = tmp_path / "out"
     args = ["--envs", str(files / "envs"), "--trajectories", str(files / "names.json"), "--interaction", str(path)]
-    assert evaluate_cli.main([*args, "--out", str(out), *RUN]) == 0
+    assert cli_main(["evaluate", *args, "--out", str(out), *RUN]) == 0
     record = json.loads((out / "table1.json").read_text())
     np.testing.assert_allclose(record["interaction"]["matrix"], m, atol=1e-6)
     assert record["interaction"]["name"] == "matrix file" and str(path) in record["interaction"]["given"]
@@ -246,7 +246,7 @@ def test_per_object_help_flags_change_calls_and_the_planners_w(files, tmp_path, 
     import jax.numpy as jnp
 
     import jaxplace as jp
-    from jaxplace.belief import significant
+    from jaxplace.core.belief import significant
     from jaxplace.sim.world import env_world, scene
 
     # the sofa (a resting object: h = 1 by class) does not need help, the chair (office: 0) does
@@ -270,7 +270,7 @@ def test_per_object_help_flags_change_calls_and_the_planners_w(files, tmp_path, 
     calls = {}
     for label, d in (("class", files / "envs"), ("file", help_dir)):
         out = tmp_path / f"out_{label}"
-        assert evaluate_cli.main(["--envs", str(d), "--trajectories", str(path), "--out", str(out), *RUN]) == 0
+        assert cli_main(["evaluate", "--envs", str(d), "--trajectories", str(path), "--out", str(out), *RUN]) == 0
         rows = read_csv(out / "per_trajectory.csv")
         calls[label] = [int(r["calls"]) for r in rows if r["approach"] == "jaxplace"]
     assert calls["class"] == [1, 0, 1, 0]  # sofa and fridge call (SPEC 3); chair and table do not

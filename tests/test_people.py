@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 from scipy import integrate, stats
 
-from jaxplace.errors import InputError, Where
+from jaxplace.base.errors import InputError, Where
+from jaxplace.core.interaction import CLASS_INDEX, CLASSES, learn_interaction
 from jaxplace.formats.environment import Environment, default_waypoints, parse_environment, parse_rows
-from jaxplace.interaction import CLASS_INDEX, CLASSES, learn_interaction
 from jaxplace.sim import routines, sampling
 from jaxplace.sim.settings import Sampling
 from jaxplace.sim.world import build_world, env_world, host_tables

@@ -20,8 +20,8 @@ import pytest
 import reference as ref
 
 import jaxplace as jp
+from jaxplace.core.params import FieldConfig, Params
 from jaxplace.formats.environment import Environment, stack_scenes, to_scene
-from jaxplace.params import FieldConfig, Params
 
 H, W, KP = 12, 12, 6  # the canvas: grid and object slots
 STATIC = jp.static_sizes(FieldConfig(lookahead=1.0, snap_radius=1.0), 0.25)

@@ -11,10 +11,10 @@ import pytest
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from jaxplace.errors import Where
+from jaxplace.base.errors import Where
+from jaxplace.core.geodesic import geodesic_distance, shortest_path
+from jaxplace.core.interaction import CLASS_INDEX
 from jaxplace.formats.environment import Environment, parse_rows
-from jaxplace.geodesic import geodesic_distance, shortest_path
-from jaxplace.interaction import CLASS_INDEX
 from jaxplace.sim import qlearning as ql
 from jaxplace.sim import routines, sampling
 from jaxplace.sim.world import build_world, env_world, host_tables

@@ -1,4 +1,4 @@
-"""The raster-sweep kernel (``jaxplace/raster.py``, the GPU path of the distance
+"""The raster-sweep kernel (``jaxplace/core/raster.py``, the GPU path of the distance
 transform), run here in Pallas's interpreter: the same kernel program the GPU
 compiles, so these tests pin its sweeps, its stop rule and its move codes against
 scipy's Dijkstra and the XLA line sweeps. ``experiments/check_kernels.py`` checks
@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 import reference as ref
 
-from jaxplace import geodesic, grid, raster
+from jaxplace.base import grid
+from jaxplace.core import geodesic, raster
 from jaxplace.envs import maze
 
 

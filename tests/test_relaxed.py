@@ -1,4 +1,4 @@
-"""The relaxed planner of SPEC 12 (``jaxplace.relaxed``) and its relaxations.
+"""The relaxed planner of SPEC 12 (``jaxplace.core.relaxed``) and its relaxations.
 
 * Each relaxation tends to its exact rule as its temperature goes to 0: the
   significance test of ``w(n)`` (structural ties and "none significant" included),
@@ -23,11 +23,11 @@ import numpy as np
 import pytest
 
 import jaxplace as jp
-from jaxplace.belief import help_weights, log_likelihood, moving_away, soft_significant, speed_floor
-from jaxplace.candidates import Pruning, select_candidate, soft_select_candidate
-from jaxplace.params import FieldConfig, Params, Temperatures
-from jaxplace.relaxed import soft_plan
-from jaxplace.utility import select_target, soft_argmax, soft_select_target
+from jaxplace.core.belief import help_weights, log_likelihood, moving_away, soft_significant, speed_floor
+from jaxplace.core.candidates import Pruning, select_candidate, soft_select_candidate
+from jaxplace.core.params import FieldConfig, Params, Temperatures
+from jaxplace.core.relaxed import soft_plan
+from jaxplace.core.utility import select_target, soft_argmax, soft_select_target
 
 ROWS = [
     "..........#...",

@@ -19,9 +19,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from jaxplace.base.errors import InputError
+from jaxplace.cli import args as cli_args
 from jaxplace.cli import main
-from jaxplace.errors import InputError
-from jaxplace.evaluation import cli as evaluate_cli
+from jaxplace.evaluation import planning
 from jaxplace.formats import scenario as scenario_mod
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -221,12 +222,12 @@ def test_trajectories_sized_against_memory(monkeypatch):
     with pytest.raises(InputError, match="need about .* of memory") as e:
         inputs.check_work(5_000_000, ("jaxplace", "static", "oracle"))
     assert e.value.field == "--trajectories"
-    assert evaluate_cli.MAX_TRAJECTORIES == 10_000_000
+    assert cli_args.MAX_TRAJECTORIES == 10_000_000
 
 
 def test_environment_name_is_never_a_path():
+    from jaxplace.base.errors import Where
     from jaxplace.datasets import mitlab
-    from jaxplace.errors import Where
     from jaxplace.formats.environment import parse_environment
 
     env = parse_environment(ENV | {"name": "../../../etc/passwd"}, Where(file="e.json"))
@@ -248,21 +249,21 @@ def test_plan_computes_fields_once_per_map_and_chunks(monkeypatch):
         scenarios.append(s)
     parsed = scenario_mod.parse_scenarios({"scenarios": scenarios}, file="many.json")
     calls = []
-    real = scenario_mod.prepare_batch
+    real = planning.prepare_batch
 
     def counting(scene, config, **kw):
         calls.append(scene.free.shape[0])
         return real(scene, config, **kw)
 
-    monkeypatch.setattr(scenario_mod, "prepare_batch", counting)
-    per = scenario_mod.field_bytes(8, 16, 4)
+    monkeypatch.setattr(planning, "prepare_batch", counting)
+    per = planning.field_bytes(8, 16, 4)
     seen = []
-    chunked = scenario_mod.plan_scenarios(
-        parsed, chunk_bytes=8 * scenario_mod.PLAN_FACTOR * per, progress=lambda done, total: seen.append((done, total))
+    chunked = planning.plan_scenarios(
+        parsed, chunk_bytes=8 * planning.PLAN_FACTOR * per, progress=lambda done, total: seen.append((done, total))
     )  # chunks of 8
     assert seen == [(8, 20), (16, 20), (20, 20)]  # the progress bar's steps
     assert calls == [1]  # one distinct map, object cells and field settings: one scene prepared
-    alone = [scenario_mod.plan_scenarios([s])[0] for s in parsed[:5]]
+    alone = [planning.plan_scenarios([s])[0] for s in parsed[:5]]
     for a, b in zip(chunked, alone):
         assert a["target"] == b["target"] and a["valid"] == b["valid"]
         np.testing.assert_allclose(a["belief"], b["belief"], rtol=1e-5, atol=1e-7)
@@ -270,17 +271,17 @@ def test_plan_computes_fields_once_per_map_and_chunks(monkeypatch):
 
 
 def test_plan_refuses_a_map_too_large_for_memory(monkeypatch):
-    monkeypatch.setattr(scenario_mod, "device_free_bytes", lambda device=None: 10_000)
+    monkeypatch.setattr(planning, "device_free_bytes", lambda device=None: 10_000)
     parsed = scenario_mod.parse_scenarios(GOOD, file="s.json")
     with pytest.raises(InputError, match="needs about .* of memory") as e:
-        scenario_mod.plan_scenarios(parsed)
+        planning.plan_scenarios(parsed)
     assert e.value.file == "s.json" and e.value.scenario == 0 and e.value.field == "map"
 
 
 def test_a_result_that_is_not_finite_is_an_error_not_a_traceback():
     """Were a result ever to hold inf or NaN (inputs are bounded so that none does), it
     is refused before anything is written, naming the scenario."""
-    from jaxplace.planner import Plan
+    from jaxplace.core.planner import Plan
 
     s = scenario_mod.parse_scenarios(GOOD, file="s.json")[0]
     bad = Plan(
@@ -292,13 +293,13 @@ def test_a_result_that_is_not_finite_is_an_error_not_a_traceback():
         status=np.array([0]),
     )
     with pytest.raises(InputError, match="not finite") as e:
-        scenario_mod._result(s, bad, 0)
+        planning._result(s, bad, 0)
     assert e.value.file == "s.json" and e.value.scenario == 0
 
 
 def test_plan_chunks_are_sized_from_the_free_memory_of_the_device(monkeypatch):
     """A quarter of what the device has free, at most ``CHUNK_BYTES``, per device."""
-    monkeypatch.setattr(scenario_mod, "device_free_bytes", lambda device=None: 400 * 1024**2)
-    assert scenario_mod.chunk_budget() == 100 * 1024**2
-    monkeypatch.setattr(scenario_mod, "device_free_bytes", lambda device=None: 64 * 1024**3)
-    assert scenario_mod.chunk_budget() == scenario_mod.CHUNK_BYTES
+    monkeypatch.setattr(planning, "device_free_bytes", lambda device=None: 400 * 1024**2)
+    assert planning.chunk_budget() == 100 * 1024**2
+    monkeypatch.setattr(planning, "device_free_bytes", lambda device=None: 64 * 1024**3)
+    assert planning.chunk_budget() == planning.CHUNK_BYTES

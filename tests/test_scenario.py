@@ -18,11 +18,12 @@ import jax
 import numpy as np
 import pytest
 
-from jaxplace.errors import InputError, Where
-from jaxplace.formats.scenario import load_scenarios, parse_interaction_model, parse_scenarios, plan_scenarios
-from jaxplace.interaction import CLASS_INDEX, CLASSES, default_help, learn_interaction, uniform_interaction
-from jaxplace.params import FieldConfig, Params
-from jaxplace.planner import make_model, make_observation, make_scene, plan, prepare, static_sizes
+from jaxplace.base.errors import InputError, Where
+from jaxplace.core.interaction import CLASS_INDEX, CLASSES, default_help, learn_interaction, uniform_interaction
+from jaxplace.core.params import FieldConfig, Params
+from jaxplace.core.planner import make_model, make_observation, make_scene, plan, prepare, static_sizes
+from jaxplace.evaluation.planning import plan_scenarios
+from jaxplace.formats.scenario import load_scenarios, parse_interaction_model, parse_scenarios
 
 DATA = Path(__file__).parent / "data"
 

@@ -1,4 +1,4 @@
-"""Data parallelism (``jaxplace.devices``): the batch axis sharded over several local
+"""Data parallelism (``jaxplace.base.devices``): the batch axis sharded over several local
 devices, and a run split over several processes, give exactly the results of one
 device and one process.
 
@@ -124,7 +124,7 @@ def test_two_processes_on_loopback_merge_to_the_one_process_output(envs, one_dev
 
 
 def test_process_slices_cover_every_item_once():
-    from jaxplace.devices import Processes, process_slice
+    from jaxplace.base.devices import Processes, process_slice
 
     for n in (0, 1, 7, 8, 100):
         for count in (1, 2, 3, 8):
@@ -180,9 +180,9 @@ import json, sys
 from dataclasses import replace
 import jax, numpy as np
 from test_sim import PROTO, WAYPOINTS, corridor_env, flat_env, make_traj
-from jaxplace import devices
+from jaxplace.base import devices
 from jaxplace.evaluation import surrogate, tune
-from jaxplace.planner import default_model
+from jaxplace.core.planner import default_model
 from jaxplace.sim.world import build_world
 
 envs = [replace(e, waypoints=wp) for e, wp in zip([corridor_env(), flat_env()], WAYPOINTS)]

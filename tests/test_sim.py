@@ -15,8 +15,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from jaxplace.core.interaction import CLASS_INDEX
 from jaxplace.formats.environment import Environment
-from jaxplace.interaction import CLASS_INDEX
 from jaxplace.sim.driver import simulate, simulate_trace
 from jaxplace.sim.policies import APPROACHES
 from jaxplace.sim.settings import SimParams, protocol
@@ -329,10 +329,10 @@ def test_batched_equals_one_by_one(world):
 
 
 def test_figures_from_one_trajectory(world, tmp_path):
-    from jaxplace.belief import significance_stats
+    from jaxplace.core.belief import significance_stats
+    from jaxplace.core.params import Params
+    from jaxplace.core.planner import default_model, plan_states
     from jaxplace.evaluation.spread import belief_std_curve
-    from jaxplace.params import Params
-    from jaxplace.planner import default_model, plan_states
     from jaxplace.plots import simulation as figures
     from jaxplace.sim.world import env_world, scene
 

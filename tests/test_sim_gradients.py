@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 from test_sim import PROTO, WAYPOINTS, corridor_env, flat_env, make_traj  # noqa: I001  (tests/ is on sys.path)
 
-from jaxplace.planner import default_model
+from jaxplace.core.planner import default_model
 from jaxplace.sim import policies
 from jaxplace.sim.driver import fitted_static, trajectory_arrays, trajectory_keys
 from jaxplace.sim.dynamics import KINEMATIC

@@ -282,7 +282,7 @@ def test_a_folder_with_other_files_is_refused(base, capsys):
 
 
 def test_every_setting_has_a_kind():
-    from jaxplace.params import FieldConfig, Params
+    from jaxplace.core.params import FieldConfig, Params
     from jaxplace.sim.settings import SimParams
 
     for key in SETTINGS:

@@ -28,13 +28,14 @@ from test_sim import PROTO, WAYPOINTS, corridor_env, flat_env, make_traj  # noqa
 
 import jaxplace as jp
 from jaxplace.cli import main
-from jaxplace.evaluation import cli as evaluate_cli
+from jaxplace.cli import main as cli_main
+from jaxplace.core.interaction import CLASS_INDEX
+from jaxplace.core.params import Params, Temperatures
+from jaxplace.core.planner import default_model
 from jaxplace.evaluation import surrogate, tune
+from jaxplace.evaluation.planning import plan_scenarios
 from jaxplace.formats.environment import Environment
-from jaxplace.formats.scenario import load_scenarios, plan_scenarios
-from jaxplace.interaction import CLASS_INDEX
-from jaxplace.params import Params, Temperatures
-from jaxplace.planner import default_model
+from jaxplace.formats.scenario import load_scenarios
 from jaxplace.sim.world import build_world, scene
 
 COLD = Temperatures(tau_w=1e-6, tau_u=1e-4, tau_away=1e-6, tau_v=1e-6)
@@ -311,7 +312,7 @@ def test_bad_params_file_one_line_exit_2_nothing_written(case, tmp_path, capsys)
     assert len(err.splitlines()) == 1 and str(pf) in err and f"'{field}'" in err, err
     assert not out.exists()
     out_dir = tmp_path / "ev"
-    rc = evaluate_cli.main(["--params", str(pf), "--envs", "home_0,home_1", "--out", str(out_dir), "--quiet"])
+    rc = cli_main(["evaluate", "--params", str(pf), "--envs", "home_0,home_1", "--out", str(out_dir), "--quiet"])
     err = capsys.readouterr().err.strip()
     assert rc == 2 and len(err.splitlines()) == 1 and str(pf) in err and f"'{field}'" in err, err
     assert not out_dir.exists()

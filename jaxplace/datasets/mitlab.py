@@ -45,8 +45,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from jaxplace.errors import InputError
-from jaxplace.interaction import CLASSES, learn_interaction
+from jaxplace.base.errors import InputError
+from jaxplace.core.interaction import CLASSES, learn_interaction
 
 DATA_DIR = Path(__file__).resolve().parents[1] / "envs" / "data" / "mitlab"
 #: The subject-1 CSV files ship with the package (see subject1/SOURCE.md there).
@@ -224,7 +224,7 @@ def training_sequences(data=None) -> list[list[str]]:
     data): ``training_file`` read back by ``formats.trajectories.parse_trajectories``
     and turned into classes by ``formats.trajectories.class_sequences``, as a user's
     ``--train`` file is."""
-    from jaxplace.errors import Where
+    from jaxplace.base.errors import Where
     from jaxplace.formats.trajectories import class_sequences as recorded_classes
     from jaxplace.formats.trajectories import parse_trajectories
 
@@ -377,7 +377,7 @@ def recorded_trajectories(
     """``trajectory_file`` read back by ``formats.trajectories.parse_trajectories``, as
     any user's trajectory file is: ``Recorded`` trajectories on ``env`` (their ``env``
     set to ``env_index``)."""
-    from jaxplace.errors import Where
+    from jaxplace.base.errors import Where
     from jaxplace.formats.trajectories import parse_trajectories
 
     obj = trajectory_file(env, week, dwell_min, dwell_max, data)

@@ -13,7 +13,7 @@ import json
 from functools import cache
 from importlib import resources
 
-from jaxplace.errors import InputError, Where
+from jaxplace.base.errors import InputError, Where
 from jaxplace.formats.environment import Environment, parse_environment
 
 DEFAULT = "apartment"

@@ -3,8 +3,8 @@
 The paper evaluates in 8 simulated homes of 100 to 150 m^2 at 0.25 m with 110
 objects of the 17 classes, built in the V-REP editor; those homes were not
 published, so jaxplace ships apartments drawn by this generator instead
-(``jaxplace/envs/data/home_0.json`` .. ``home_7.json``, made by
-``python -m jaxplace.envs.generator --out jaxplace/envs/data``).
+(``jaxplace/envs/data/home_0.json`` .. ``home_7.json``, written by
+``write_homes("jaxplace/envs/data")``).
 
 One apartment:
 
@@ -42,7 +42,6 @@ keeps as metadata.
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 from pathlib import Path
@@ -51,9 +50,9 @@ from typing import NamedTuple
 import numpy as np
 from scipy import ndimage
 
-from jaxplace import grid
+from jaxplace.base import grid
+from jaxplace.core.interaction import ACTIVITY_OF, CLASS_INDEX, CLASSES
 from jaxplace.formats.environment import Environment, default_waypoints
-from jaxplace.interaction import ACTIVITY_OF, CLASS_INDEX, CLASSES
 
 RESOLUTION = 0.25  # m per cell
 AREA_RANGE = (100.0, 150.0)  # m^2, interior inside the outer wall
@@ -432,7 +431,7 @@ def home_json(home: Home, seed: int) -> dict:
     obj["description"] = (
         f"Generated apartment ({home.area_m2:.2f} m^2 inside the outer wall, "
         f"{env.shape[0]} x {env.shape[1]} cells of {env.resolution} m; rooms: {kinds}; "
-        f"{env.num_objects} objects). Made by `python -m jaxplace.envs.generator` with seed {seed}."
+        f"{env.num_objects} objects). Made by `envs.generator.write_homes` with seed {seed}."
     )
     obj["waypoints"] = home.waypoints.tolist()
     obj["rooms"] = [{"kind": r.kind, "cells": [r.r0, r.c0, r.r1, r.c1]} for r in home.rooms]
@@ -466,17 +465,3 @@ def _dumps(obj: dict) -> str:
             lines.append(f"  {json.dumps(k)}: {json.dumps(v)}{comma}")
     lines.append("}")
     return "\n".join(lines)
-
-
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m jaxplace.envs.generator", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--out", default="jaxplace/envs/data", help="output directory")
-    ap.add_argument("--seed", type=int, default=0, help="generator seed (built-in homes: 0)")
-    args = ap.parse_args(argv)
-    for p in write_homes(args.out, args.seed):
-        print(p)
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

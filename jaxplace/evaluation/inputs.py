@@ -31,8 +31,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from jaxplace import grid
-from jaxplace.errors import InputError, Where
+from jaxplace.base import grid
+from jaxplace.base.errors import InputError, Where
 from jaxplace.formats.environment import Environment, load_environment, waypoints_of
 from jaxplace.formats.trajectories import Recorded, check_start
 from jaxplace.sim import settings as settings_mod
@@ -205,7 +205,7 @@ def environments(spec) -> tuple[list[Environment], list[str]]:
 
 def interaction_matrix(value, where: str = "--interaction") -> np.ndarray:
     """A user-given ``I`` (17x17, rows summing to 1), checked."""
-    from jaxplace.interaction import check_interaction
+    from jaxplace.core.interaction import check_interaction
 
     try:
         return check_interaction(value)

@@ -19,7 +19,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from jaxplace.errors import InputError
+from jaxplace.base.errors import InputError
 from jaxplace.evaluation import inputs
 from jaxplace.evaluation.report import PAPER_TABLE1, summarise
 from jaxplace.sim.dynamics import KINEMATIC, Dynamics
@@ -87,8 +87,8 @@ def setup(
     Q-learning baseline's goal values, the test trajectories."""
     import jax
 
-    from jaxplace.interaction import learn_interaction
-    from jaxplace.planner import make_model
+    from jaxplace.core.interaction import learn_interaction
+    from jaxplace.core.planner import make_model
     from jaxplace.sim import qlearning
     from jaxplace.sim.world import build_world, host_tables, with_goal_values
 
@@ -327,7 +327,7 @@ def evaluate(
     ``devices``: local devices the trajectories are sharded over (default all; the
     results do not depend on it).
     """
-    from jaxplace import devices as devices_mod
+    from jaxplace.base import devices as devices_mod
 
     t0 = time.perf_counter()
     approaches = inputs.approaches(None) if approaches is None else tuple(approaches)

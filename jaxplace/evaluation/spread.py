@@ -12,8 +12,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxplace.belief import significance_stats
-from jaxplace.planner import Model, plan
+from jaxplace.core.belief import significance_stats
+from jaxplace.core.planner import Model, plan
 from jaxplace.sim.driver import fitted_static, trajectory_arrays, trajectory_keys
 from jaxplace.sim.loop import person_observations
 from jaxplace.sim.settings import Protocol

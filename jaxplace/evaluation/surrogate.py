@@ -5,7 +5,7 @@ The observations along a trajectory do not depend on the planner (the person doe
 react to the robot), so they are simulated once (``person_records``, the exact
 simulator's person, heading noise included) and packed into one stream of planner
 updates per environment (``build_streams``); an objective then plans every
-observation with the relaxed planner (``jaxplace.relaxed``, SPEC 12) and is
+observation with the relaxed planner (``jaxplace.core.relaxed``, SPEC 12) and is
 differentiable in the planner's parameters:
 
 * ``prediction``: the negative log-likelihood of the object the person actually
@@ -41,10 +41,10 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
-from jaxplace.candidates import Candidates, Pruning, prune
-from jaxplace.params import Params, Temperatures
-from jaxplace.planner import Fields, Model, Observation, Scene, plan
-from jaxplace.relaxed import soft_plan
+from jaxplace.core.candidates import Candidates, Pruning, prune
+from jaxplace.core.params import Params, Temperatures
+from jaxplace.core.planner import Fields, Model, Observation, Scene, plan
+from jaxplace.core.relaxed import soft_plan
 from jaxplace.sim.driver import fitted_static, trajectory_arrays, trajectory_keys
 from jaxplace.sim.person import DONE, DWELL, TrajectoryArrays, observe, person_init, person_step
 from jaxplace.sim.settings import Protocol, SimParams, SimStatic

@@ -70,13 +70,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxplace import devices as devices_mod
-from jaxplace.errors import InputError, Where
+from jaxplace.base import devices as devices_mod
+from jaxplace.base.errors import InputError, Where
+from jaxplace.core.params import FieldConfig, Params
 from jaxplace.evaluation import inputs
 from jaxplace.evaluation.pipeline import DEFAULT_TRAJECTORIES, INTERACTIONS
 from jaxplace.formats import jsonio
 from jaxplace.formats.files import check_output_dir, read_text, write_file
-from jaxplace.params import FieldConfig, Params
 from jaxplace.sim import policies as policies_mod
 from jaxplace.sim import settings as settings_mod
 from jaxplace.sim.driver import (
@@ -445,7 +445,7 @@ def run_group(
     it finishes: ``metrics[name]`` is ``[len(indices), N, A]`` (numpy, ``METRICS``
     order of ``approaches``). Blocks whose every index ``skip`` says is done are not
     simulated. Each call's trajectories are sharded over ``devices`` local devices
-    (default all; ``jaxplace.devices``): the results do not depend on it."""
+    (default all; ``jaxplace.base.devices``): the results do not depend on it."""
     base = protocols[0]
     for p in protocols:  # the motion loops' bounds are refitted to the whole group below
         if _unfitted(p.static) != _unfitted(base.static) or p.fields != base.fields or p.sampling != base.sampling:
@@ -766,10 +766,7 @@ def run_sweep(
     from jaxplace.sim.dynamics import BACKENDS
 
     resume = check_out(cfg, out)
-    try:
-        mesh = devices_mod.local_mesh(devices)
-    except ValueError as e:
-        raise InputError(str(e), field="--devices") from None
+    mesh = devices_mod.mesh_for(devices)
     if cfg.dynamics not in BACKENDS:
         raise InputError(f"unknown dynamics backend {cfg.dynamics!r}", file=cfg.file, field="dynamics")
     dynamics = BACKENDS[cfg.dynamics]
@@ -897,52 +894,6 @@ def _record_rows(table: Table) -> list[dict]:
     return out
 
 
-# --------------------------------------------------------------------------- the command
-
-
-def add_parser(subparsers, figures: Callable[[Table, Path], list] | None = None):
-    """Register ``sweep`` on the CLI's subparsers; ``figures`` draws the plots."""
-    from jaxplace.evaluation.cli import positive_int
-
-    p = subparsers.add_parser(
-        "sweep", help="the evaluation over a grid of settings, batched and resumable (results.csv, plots)"
-    )
-    p.add_argument("config", metavar="CONFIG", help="sweep config (YAML or JSON): grid, trajectories, seed, envs, ...")
-    p.add_argument("--out", required=True, metavar="DIR", help="output folder (rerun the same command to resume)")
-    p.add_argument(
-        "--chunk",
-        type=positive_int,
-        default=DEFAULT_CHUNK,
-        help=f"(combination, trajectory) pairs per compiled call (default {DEFAULT_CHUNK}); lower it to use less "
-        "memory (the rows are the same for any value: metrics are finished on the host)",
-    )
-    p.add_argument(
-        "--devices",
-        type=positive_int,
-        default=None,
-        help="local devices to shard the trajectories over (default: all)",
-    )
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=lambda args: run(args, figures))
-    return p
-
-
-def run(args, figures: Callable[[Table, Path], list] | None = None) -> int:
-    """The ``sweep`` command: returns the exit status (2 on bad input)."""
-    try:
-        cfg = load_config(args.config)
-        sw = run_sweep(cfg, args.out, chunk=args.chunk, progress=not args.quiet, figures=figures, devices=args.devices)
-    except InputError as e:
-        print(f"jaxplace: error: {' '.join(str(e).split())}", file=sys.stderr)
-        return 2
-    if not args.quiet:
-        print(
-            f"{sw.simulated} combination(s) simulated, {sw.skipped} already done; wrote {', '.join(sw.files)}",
-            file=sys.stderr,
-        )
-    return 0
-
-
 __all__ = [
     "CONFIG_KEYS",
     "DEFAULT_CHUNK",
@@ -954,7 +905,6 @@ __all__ = [
     "Resume",
     "Sweep",
     "Table",
-    "add_parser",
     "check_out",
     "combinations",
     "csv_header",
@@ -964,7 +914,6 @@ __all__ = [
     "load_config",
     "read_config",
     "read_results",
-    "run",
     "run_group",
     "run_sweep",
     "simulate_grid",

@@ -36,16 +36,16 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array
 
-from jaxplace.errors import InputError
+from jaxplace.base.errors import InputError
+from jaxplace.core.params import Params, Temperatures
+from jaxplace.core.planner import Model
+from jaxplace.core.utility import inverse_distance
 from jaxplace.evaluation.surrogate import OBJECTIVES, AssistanceSettings
-from jaxplace.params import Params, Temperatures
-from jaxplace.planner import Model
 from jaxplace.sim.driver import simulate
 from jaxplace.sim.dynamics import KINEMATIC, Dynamics
 from jaxplace.sim.policies import APPROACHES
 from jaxplace.sim.settings import Protocol
 from jaxplace.sim.world import World
-from jaxplace.utility import inverse_distance
 
 #: The tuned parameters, by the key of a scenario file's ``params``, and how each is
 #: kept in its range: "exp" (> 0), "softplus" (>= 0), "angle" ((0, pi)).
@@ -506,7 +506,8 @@ def tune(
     """Tune, check with the exact closed loop, and report (nothing written). Raises
     ``InputError`` for bad input before anything is compiled. ``progress(step, train,
     validation)`` after each optimiser step; ``log(message)`` at each stage."""
-    from jaxplace import __version__, devices
+    from jaxplace import __version__
+    from jaxplace.base import devices
     from jaxplace.evaluation import inputs, pipeline
     from jaxplace.evaluation.report import table_markdown
     from jaxplace.evaluation.surrogate import (

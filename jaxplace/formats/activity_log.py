@@ -37,7 +37,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import NamedTuple
 
-from jaxplace.errors import InputError, Where
+from jaxplace.base.errors import InputError, Where
 from jaxplace.formats.trajectories import Recorded
 
 #: The columns of a log.

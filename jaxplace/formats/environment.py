@@ -32,12 +32,12 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxplace import grid
-from jaxplace.errors import InputError, Where
+from jaxplace.base import grid
+from jaxplace.base.errors import InputError, Where
+from jaxplace.base.padding import pad_axis, pad_grid
+from jaxplace.core.interaction import CLASS_INDEX, CLASSES, default_help
 from jaxplace.formats.files import read_text
 from jaxplace.formats.jsonio import as_bool, as_dict, as_list, as_str, check_keys, describe, number, read_json, require
-from jaxplace.interaction import CLASS_INDEX, CLASSES, default_help
-from jaxplace.padding import pad_axis, pad_grid
 
 MOVINGAI_PASSABLE = set(".GS")
 #: Largest map side accepted (cells); the integer path lengths of the distance
@@ -373,14 +373,14 @@ def padded_arrays(env: Environment, shape: tuple[int, int] | None = None, num_ob
 
 def to_scene(env: Environment, shape=None, num_objects=None):
     """A planner ``Scene`` (device arrays) for one environment."""
-    from jaxplace.planner import make_scene
+    from jaxplace.core.planner import make_scene
 
     return make_scene(*padded_arrays(env, shape, num_objects))
 
 
 def stack_scenes(envs: list[Environment]):
     """One batched ``Scene`` (leading axis B, host arrays) for environments of any sizes."""
-    from jaxplace.planner import Scene
+    from jaxplace.core.planner import Scene
 
     h = max(e.shape[0] for e in envs)
     w = max(e.shape[1] for e in envs)

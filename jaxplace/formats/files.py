@@ -43,7 +43,7 @@ import signal
 import stat
 from pathlib import Path
 
-from jaxplace.errors import InputError
+from jaxplace.base.errors import InputError
 
 #: Largest input file read by default (bytes).
 DEFAULT_MAX_BYTES = 256 * 1024 * 1024

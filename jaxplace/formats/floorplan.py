@@ -49,12 +49,12 @@ from typing import NamedTuple
 import numpy as np
 from scipy import ndimage
 
-from jaxplace import grid
-from jaxplace.errors import InputError
+from jaxplace.base import grid
+from jaxplace.base.errors import InputError
+from jaxplace.core.interaction import CLASS_INDEX, CLASSES
 from jaxplace.formats.environment import MAX_SIDE, Environment
 from jaxplace.formats.files import read_bytes
 from jaxplace.formats.tables import read_rows
-from jaxplace.interaction import CLASS_INDEX, CLASSES
 
 
 class Sensor(NamedTuple):
@@ -366,7 +366,65 @@ def convert(image_path, sensors_px_csv, class_map_csv, scale: float, resolution:
     return convert_plan(image_path, sensors_px_csv, class_map_csv, scale, resolution, **kw).env
 
 
+#: How far an object may move from its sensor to the nearest free cell by default (m).
+DEFAULT_MAX_SNAP = 0.5
+
+
+def read_boxes(path, field: str) -> list[list[float]]:
+    """Rows ``x0,y0,x1,y1`` (pixels) of a CSV table (``formats.tables``)."""
+
+    out = []
+    for lineno, row in read_rows(Path(path)):
+        try:
+            values = [float(row.get(k, "")) for k in ("x0", "y0", "x1", "y1")]
+        except ValueError:
+            raise InputError(f"line {lineno}: x0, y0, x1, y1 must be numbers", file=str(path), field=field) from None
+        if not all(math.isfinite(v) and abs(v) <= 1e6 for v in values):
+            raise InputError(f"line {lineno}: coordinates must be finite pixels", file=str(path), field=field)
+        out.append(values)
+    return out
+
+
+def environment_json(conv, *, name: str, image: str, metres_per_pixel: float) -> dict:
+    """The environment file's JSON: the map and objects, each object's ``snapped_m``,
+    and metadata saying where it came from (no machine path: the image's file name)."""
+    obj = conv.env.to_json()
+    for o, d in zip(obj["objects"], conv.shift_m):
+        o["snapped_m"] = round(float(d), 4)
+    obj["source"] = f"converted by jaxplace convert-plan from {Path(image).name}"
+    obj["metres_per_pixel"] = metres_per_pixel
+    obj["sensor_ids"] = list(conv.sensor_ids)
+    obj["dropped_sensors"] = [f"{s.sensor_id} {s.object} ({s.room}): {s.reason}" for s in conv.dropped]
+    obj["sealed_rooms"] = [r.describe() for r in conv.sealed]
+    return obj
+
+
+def too_far(conv, max_snap: float) -> str | None:
+    """Why the conversion is refused (the object moved farthest beyond ``max_snap``), or None."""
+    far = [i for i, d in enumerate(conv.shift_m) if d > max_snap + 1e-9]
+    if not far:
+        return None
+    i = max(far, key=lambda j: conv.shift_m[j])
+    s = conv.sensors[i]
+    room = next((r for r in conv.sealed if s.sensor_id in r.sensors), None)
+    why = f"; its sensor lies in a {room.describe()}" if room else ""
+    more = f"; {len(far) - 1} more object(s) move farther than that" if len(far) > 1 else ""
+    hint = (
+        " (a doorway drawn closed by a door frame or arc? see --min-wall-thickness, --dark-threshold, --doorways)"
+        if room
+        else ""
+    )
+    return (
+        f"object {i} ({s.object}, sensor {s.sensor_id}, {s.room or 'no room'}) would move {conv.shift_m[i]:.2f} m "
+        f"from its sensor to the nearest free cell of the home, more than --max-snap {max_snap:g} m{why}{more}{hint}"
+    )
+
+
 __all__ = [
+    "DEFAULT_MAX_SNAP",
+    "environment_json",
+    "read_boxes",
+    "too_far",
     "Conversion",
     "SealedRoom",
     "Sensor",

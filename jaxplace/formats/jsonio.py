@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 
-from jaxplace.errors import InputError, Where
+from jaxplace.base.errors import InputError, Where
 from jaxplace.formats.files import read_bytes
 
 #: Largest JSON input file read (bytes).

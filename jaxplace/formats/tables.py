@@ -11,7 +11,7 @@ import io
 from pathlib import Path
 from typing import NamedTuple
 
-from jaxplace.errors import InputError
+from jaxplace.base.errors import InputError
 from jaxplace.formats.files import read_text
 
 

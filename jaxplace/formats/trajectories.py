@@ -41,9 +41,9 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import NamedTuple
 
-from jaxplace.errors import InputError, Where
+from jaxplace.base.errors import InputError, Where
+from jaxplace.core.interaction import CLASSES
 from jaxplace.formats.jsonio import as_dict, as_list, as_str, check_keys, number, read_json, require
-from jaxplace.interaction import CLASSES
 
 #: Keys of a trajectory file the loader uses.
 FILE_KEYS = ("trajectories",)

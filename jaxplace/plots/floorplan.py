@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from jaxplace.interaction import CLASSES
+from jaxplace.core.interaction import CLASSES
 
 
 def overlay_figure(rgb: np.ndarray, conv, *, title: str | None = None):

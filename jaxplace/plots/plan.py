@@ -13,8 +13,8 @@ import math
 import jax.numpy as jnp
 import numpy as np
 
-from jaxplace.interaction import CLASSES
-from jaxplace.utility import object_weights
+from jaxplace.core.interaction import CLASSES
+from jaxplace.core.utility import object_weights
 
 PERSON = "#e7298a"  # pink
 ROBOT = "#1f4e9c"  # blue
@@ -174,14 +174,14 @@ def plot_environment(env, ax=None, *, help=None, title: str | None = None):
 def significant_mask(belief: np.ndarray, reach: np.ndarray) -> np.ndarray:
     """SPEC 8's significant objects per n, by the planner's own rule
     (``belief.significant``, tie margin included). Bool [N, K]."""
-    from jaxplace.belief import significant
+    from jaxplace.core.belief import significant
 
     return np.asarray(significant(jnp.asarray(belief, jnp.float32), jnp.asarray(reach, bool)))
 
 
 def reachable_objects(env, person_cell) -> np.ndarray:
     """Which objects lie in the person's connected component. Bool [K]."""
-    from jaxplace.grid import components_host
+    from jaxplace.base.grid import components_host
 
     lab = components_host(env.free)
     p = lab[int(person_cell[0]), int(person_cell[1])]

@@ -4,7 +4,7 @@
 steps ``chunk // E`` trajectories of every environment at once per compiled call
 (``loop.simulate_worlds``; groups padded by repeating a trajectory, whose copies are
 dropped), so one compilation serves the whole run; with several devices, each call's
-trajectories are sharded over them (``jaxplace.devices``); ``simulate_trace`` runs one
+trajectories are sharded over them (``jaxplace.base.devices``); ``simulate_trace`` runs one
 trajectory with its full record. Both take the settings as a ``settings.Protocol``
 and fit the motion loops' static bounds to the data (``settings.loop_bounds``).
 """
@@ -18,8 +18,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxplace import devices as devices_mod
-from jaxplace.planner import Model, default_model
+from jaxplace.base import devices as devices_mod
+from jaxplace.core.planner import Model, default_model
 from jaxplace.sim import metrics as metrics_mod
 from jaxplace.sim import policies as policies_mod
 from jaxplace.sim.dynamics import KINEMATIC, Dynamics

@@ -54,8 +54,8 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float, Int
 
-from jaxplace.params import Params
-from jaxplace.planner import Model, Observation, Plan, plan
+from jaxplace.core.params import Params
+from jaxplace.core.planner import Model, Observation, Plan, plan
 from jaxplace.sim import metrics as metrics_mod
 from jaxplace.sim import policies as policies_mod
 from jaxplace.sim.dynamics import KINEMATIC, Dynamics

@@ -20,7 +20,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float, Int
 
-from jaxplace.grid import NEIGHBOURS, STEP_CELLS
+from jaxplace.base.grid import NEIGHBOURS, STEP_CELLS
 from jaxplace.sim.bounded import bounded_while
 from jaxplace.sim.world import EnvWorld, cell_dist, step_towards
 

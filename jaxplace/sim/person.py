@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float, Int, UInt32
 
-from jaxplace.planner import Observation
+from jaxplace.core.planner import Observation
 from jaxplace.sim.bounded import bounded_while
 from jaxplace.sim.motion import EdgeState, advance, heading, nearest_cell, rest_at
 from jaxplace.sim.world import EnvWorld

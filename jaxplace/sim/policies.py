@@ -38,9 +38,9 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float, Int
 
-from jaxplace.grid import NEIGHBOURS, STEP_CELLS
-from jaxplace.params import Params
-from jaxplace.planner import Observation, Plan
+from jaxplace.base.grid import NEIGHBOURS, STEP_CELLS
+from jaxplace.core.params import Params
+from jaxplace.core.planner import Observation, Plan
 from jaxplace.sim import qlearning
 from jaxplace.sim.bounded import bounded_while
 from jaxplace.sim.world import EnvWorld, cell_dist, step_towards

@@ -45,9 +45,9 @@ from jax.typing import ArrayLike
 from jaxtyping import Array, Bool, Float, Int
 from scipy import ndimage
 
+from jaxplace.base.grid import STEP_CELLS, neighbour_values
+from jaxplace.base.padding import pad_grid
 from jaxplace.formats.environment import Environment
-from jaxplace.grid import STEP_CELLS, neighbour_values
-from jaxplace.padding import pad_grid
 from jaxplace.sim.settings import Sampling
 
 KAPPA = 1.0  # extra cost factor of cells nobody walked

@@ -30,7 +30,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from jaxplace.interaction import ACTIVITIES, ACTIVITY_OF, CLASS_INDEX, CLASSES, NUM_CLASSES
+from jaxplace.core.interaction import ACTIVITIES, ACTIVITY_OF, CLASS_INDEX, CLASSES, NUM_CLASSES
 
 ACTIVITY_NAMES: tuple[str, ...] = tuple(ACTIVITIES)
 

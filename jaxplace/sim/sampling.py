@@ -31,10 +31,10 @@ from typing import NamedTuple
 
 import numpy as np
 
+from jaxplace.base.grid import NEIGHBOURS
+from jaxplace.core.interaction import CLASS_INDEX, CLASSES, NUM_CLASSES
 from jaxplace.formats.environment import Environment, main_component, waypoints_of
 from jaxplace.formats.trajectories import Recorded
-from jaxplace.grid import NEIGHBOURS
-from jaxplace.interaction import CLASS_INDEX, CLASSES, NUM_CLASSES
 from jaxplace.sim.routines import RoutineModel, class_transition, default_routine, rng_for, stationary
 from jaxplace.sim.settings import Sampling
 from jaxplace.sim.world import EnvWorld, HostTables, distance_tables, step_tables

@@ -84,7 +84,7 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 
-from jaxplace.params import MAX_N_MAX, N_MAX, RANGES, FieldConfig, Params
+from jaxplace.core.params import MAX_N_MAX, N_MAX, RANGES, FieldConfig, Params
 
 #: Largest number of simulation steps of one trajectory.
 MAX_STEPS = 10**6

@@ -56,7 +56,7 @@ import math
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float, Int
 
-from jaxplace.grid import NEIGHBOURS, STEP_CELLS
+from jaxplace.base.grid import NEIGHBOURS, STEP_CELLS
 from jaxplace.sim import motion
 from jaxplace.sim.bounded import bounded_while
 from jaxplace.sim.world import EnvWorld, index_of, step_towards, table_dist

@@ -35,12 +35,13 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
-from jaxplace import geodesic, grid
+from jaxplace.base import grid
+from jaxplace.base.padding import pad_axis, pad_grid
+from jaxplace.core import geodesic
+from jaxplace.core.interaction import NUM_CLASSES, default_help
+from jaxplace.core.params import FieldConfig
+from jaxplace.core.planner import Fields, Scene, make_scene, prepare, static_sizes
 from jaxplace.formats.environment import Environment, padded_arrays, waypoints_of
-from jaxplace.interaction import NUM_CLASSES, default_help
-from jaxplace.padding import pad_axis, pad_grid
-from jaxplace.params import FieldConfig
-from jaxplace.planner import Fields, Scene, make_scene, prepare, static_sizes
 
 #: Sources per distance-transform call when filling the all-pairs table.
 PAIR_BATCH = 256

@@ -38,6 +38,17 @@ def local_mesh(count: int | None = None) -> Mesh:
     return Mesh(np.array(devs[:n]), (AXIS,))
 
 
+def mesh_for(count: int | None, field: str = "--devices") -> Mesh:
+    """``local_mesh(count)`` for a user's request: ``InputError`` naming ``field`` if
+    more devices are asked for than there are."""
+    from jaxplace.base.errors import InputError
+
+    try:
+        return local_mesh(count)
+    except ValueError as e:
+        raise InputError(str(e), field=field) from None
+
+
 def padded_size(n: int, mesh: Mesh) -> int:
     """``n`` rounded up to a multiple of the mesh's device count."""
     d = mesh.size
@@ -103,6 +114,7 @@ __all__ = [
     "describe",
     "initialize_from_env",
     "local_mesh",
+    "mesh_for",
     "padded_size",
     "process_slice",
     "replicate",

@@ -28,10 +28,10 @@ from typing import NamedTuple
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float
 
-from jaxplace.candidates import Candidates, soft_select_candidate
-from jaxplace.params import N_MAX, Params, Temperatures
-from jaxplace.planner import Fields, Model, Observation, Scene, weigh
-from jaxplace.utility import inverse_distance, soft_select_target, utility_map
+from jaxplace.core.candidates import Candidates, soft_select_candidate
+from jaxplace.core.params import N_MAX, Params, Temperatures
+from jaxplace.core.planner import Fields, Model, Observation, Scene, weigh
+from jaxplace.core.utility import inverse_distance, soft_select_target, utility_map
 
 
 class SoftPlan(NamedTuple):

@@ -24,13 +24,14 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
-from jaxplace import geodesic, grid
-from jaxplace.belief import belief_sequence, first_belief_log, help_weights, log_likelihood, prior
-from jaxplace.candidates import Candidates, select_candidate
-from jaxplace.entry import entry_point
-from jaxplace.interaction import NUM_CLASSES, default_help, transition_operator, uniform_interaction
-from jaxplace.params import N_MAX, FieldConfig, Params, Temperatures
-from jaxplace.utility import inverse_distance, object_weights, select_target, utility_map
+from jaxplace.base import grid
+from jaxplace.base.entry import entry_point
+from jaxplace.core import geodesic
+from jaxplace.core.belief import belief_sequence, first_belief_log, help_weights, log_likelihood, prior
+from jaxplace.core.candidates import Candidates, select_candidate
+from jaxplace.core.interaction import NUM_CLASSES, default_help, transition_operator, uniform_interaction
+from jaxplace.core.params import N_MAX, FieldConfig, Params, Temperatures
+from jaxplace.core.utility import inverse_distance, object_weights, select_target, utility_map
 
 
 class Scene(NamedTuple):
@@ -357,7 +358,7 @@ def plan(
     """Plan for one observation (pure; jit and vmap it as you need: a plain call runs
     one compiled program per shape and ``n_max``, see ``entry.entry_point``).
 
-    ``candidates`` (from ``jaxplace.candidates.prune``) restricts the utility to the
+    ``candidates`` (from ``jaxplace.core.candidates.prune``) restricts the utility to the
     cells that can be the target: the same answer, much faster on a shared map.
     """
     return _plan(params, scene, fields, model, obs, n_max, candidates, with_map=False)[0]

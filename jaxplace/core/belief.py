@@ -6,8 +6,8 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float, Int
 
-from jaxplace.interaction import NUM_CLASSES, TransitionOperator, apply_transition, class_counts
-from jaxplace.params import Params, Temperatures
+from jaxplace.core.interaction import NUM_CLASSES, TransitionOperator, apply_transition, class_counts
+from jaxplace.core.params import Params, Temperatures
 
 
 def wrap_angle(x: Array) -> Array:

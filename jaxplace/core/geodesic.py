@@ -26,7 +26,7 @@ line sweeps:
   path).
 
 Large batches on a GPU go through ``raster.py`` instead (``Relaxation.kernel``).
-Moves and components come from ``jaxplace.grid``.
+Moves and components come from ``jaxplace.base.grid``.
 
 Static vs dynamic: grid shapes, source counts and the ``Relaxation`` settings (which
 program relaxes, and how) are static; the map, the sources and the resolution are
@@ -45,9 +45,9 @@ import numpy as np
 from jax.typing import ArrayLike
 from jaxtyping import Array, Bool, Float, Int
 
-from jaxplace import raster
-from jaxplace.entry import entry_point
-from jaxplace.grid import EDGES, NEIGHBOURS, STEP_CELLS, allowed_moves, neighbour_values, shortest_step
+from jaxplace.base.entry import entry_point
+from jaxplace.base.grid import EDGES, NEIGHBOURS, STEP_CELLS, allowed_moves, neighbour_values, shortest_step
+from jaxplace.core import raster
 
 _INF = jnp.inf
 

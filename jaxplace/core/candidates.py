@@ -42,9 +42,9 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
-from jaxplace.entry import any_tracer
-from jaxplace.interaction import NUM_CLASSES
-from jaxplace.utility import soft_argmax
+from jaxplace.base.entry import any_tracer
+from jaxplace.core.interaction import NUM_CLASSES
+from jaxplace.core.utility import soft_argmax
 
 
 class Pruning(NamedTuple):

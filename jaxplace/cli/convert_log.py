@@ -17,17 +17,12 @@ line and the field, exits with status 2 and writes nothing.
 
 from __future__ import annotations
 
-import argparse
 import sys
 
-from jaxplace.evaluation.cli import non_negative
-
-PROG = "jaxplace"
-EXIT_USAGE = 2
+from jaxplace.cli.args import non_negative
 
 
-def add_parser(subparsers) -> argparse.ArgumentParser:
-    """Register ``convert-log`` on the CLI's subparsers; ``run`` is its command."""
+def add_parser(subparsers):
     from jaxplace.formats.activity_log import DEFAULT_GAP_MIN
 
     p = subparsers.add_parser(
@@ -36,7 +31,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         description="A time-stamped object-use log (CSV with columns start,end,object; ISO times or seconds; "
         "objects by name) becomes a trajectory file for 'jaxplace evaluate --trajectories/--train': uses in order "
         "of their start, a new trajectory after a gap of more than M minutes, consecutive uses of one object "
-        "merged, dwell = end - start, stretches of fewer than 2 objects left out (README 'Your own data').",
+        "merged, dwell = end - start, stretches of fewer than 2 objects left out (docs/own-data.md).",
     )
     p.add_argument("log", metavar="LOG.csv", help="CSV with columns start,end,object (ISO times or seconds)")
     p.add_argument("--env", required=True, metavar="ENV.json|NAME", help="the environment the objects are named in")
@@ -72,43 +67,39 @@ def _text(path, recorded, envs, source: str) -> str:
 
 
 def run(args) -> int:
-    """The ``convert-log`` command: returns the exit status (2 on bad input)."""
-    from jaxplace.errors import InputError, Where
+    """The ``convert-log`` command: returns the exit status (errors raise ``InputError``)."""
+    from jaxplace.base.errors import InputError, Where
     from jaxplace.evaluation import inputs
     from jaxplace.formats import activity_log
     from jaxplace.formats.files import check_output_file, write_file
 
-    try:
-        split = args.split_at is not None
-        outs = activity_log.split_paths(args.out) if split else (args.out,)
-        for o in outs:
-            check_output_file(o)
-        loaded = inputs.load_envs(args.env)
-        if len(loaded) != 1:
-            raise InputError(f"give one environment, got {len(loaded)}", field="--env")
-        env = loaded[0][0]
-        uses, kind, origin = activity_log.load_log(args.log, env)
-        conv = activity_log.convert(uses, kind, origin, args.gap_min)
-        if not conv.trajectories:
-            raise InputError(
-                f"no trajectory of at least 2 objects among {len(uses)} uses (a larger --gap-min joins more uses)",
-                file=args.log,
-            )
-        source = f"jaxplace convert-log {args.log} --gap-min {args.gap_min:g}"
-        if split:
-            parts = activity_log.split(conv, args.split_at, Where(field="--split-at"))
-            for name, part in zip(("before", "at or after"), parts):
-                if not part:
-                    raise InputError(f"no trajectory begins {name} {args.split_at!r}", field="--split-at")
-            texts = [_text(o, part, [env], f"{source} --split-at {args.split_at}") for o, part in zip(outs, parts)]
-        else:
-            parts = [conv.trajectories]
-            texts = [_text(args.out, conv.trajectories, [env], source)]
-        for o, text in zip(outs, texts):
-            write_file(o, text)
-    except InputError as e:
-        print(f"{PROG}: error: {' '.join(str(e).split())}", file=sys.stderr)
-        return EXIT_USAGE
+    split = args.split_at is not None
+    outs = activity_log.split_paths(args.out) if split else (args.out,)
+    for o in outs:
+        check_output_file(o)
+    loaded = inputs.load_envs(args.env)
+    if len(loaded) != 1:
+        raise InputError(f"give one environment, got {len(loaded)}", field="--env")
+    env = loaded[0][0]
+    uses, kind, origin = activity_log.load_log(args.log, env)
+    conv = activity_log.convert(uses, kind, origin, args.gap_min)
+    if not conv.trajectories:
+        raise InputError(
+            f"no trajectory of at least 2 objects among {len(uses)} uses (a larger --gap-min joins more uses)",
+            file=args.log,
+        )
+    source = f"jaxplace convert-log {args.log} --gap-min {args.gap_min:g}"
+    if split:
+        parts = activity_log.split(conv, args.split_at, Where(field="--split-at"))
+        for name, part in zip(("before", "at or after"), parts):
+            if not part:
+                raise InputError(f"no trajectory begins {name} {args.split_at!r}", field="--split-at")
+        texts = [_text(o, part, [env], f"{source} --split-at {args.split_at}") for o, part in zip(outs, parts)]
+    else:
+        parts = [conv.trajectories]
+        texts = [_text(args.out, conv.trajectories, [env], source)]
+    for o, text in zip(outs, texts):
+        write_file(o, text)
     if not args.quiet:
         c = conv.counts
         written = ", ".join(f"{o} ({len(p)} trajectories)" for o, p in zip(outs, parts))

@@ -46,7 +46,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Int, UInt8
 
-from jaxplace.grid import NEIGHBOURS, allowed_moves
+from jaxplace.base.grid import NEIGHBOURS, allowed_moves
 
 #: Neighbour offsets (row, col) in bit order: ``grid.NEIGHBOURS``.
 _OFFSETS = tuple(map(tuple, NEIGHBOURS.tolist()))

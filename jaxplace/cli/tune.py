@@ -18,12 +18,13 @@ behind. The pipeline is ``evaluation.tune.tune``.
 
 from __future__ import annotations
 
-import argparse
 import math
 import os
 import sys
 
-from jaxplace.evaluation.cli import non_negative, positive, positive_int, seed, trajectories
+from jaxplace.cli import PROG
+from jaxplace.cli import args as cli_args
+from jaxplace.cli.args import non_negative, positive, positive_int, trajectories
 from jaxplace.evaluation.tune import (
     DEFAULT_STEPS,
     DEFAULT_TEST_TRAJECTORIES,
@@ -32,12 +33,11 @@ from jaxplace.evaluation.tune import (
     OBJECTIVES,
 )
 
-PROG = "jaxplace"
-EXIT_USAGE = 2
 DEFAULT_OUT = "tuned"
 
 
-def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
+def add_parser(subparsers):
+    p = subparsers.add_parser("tune", help="fit the planner's parameters by gradient (relaxed planner, optax)")
     p.add_argument(
         "--objective",
         default="assistance",
@@ -73,9 +73,8 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
         default=DEFAULT_TRAJECTORIES,
         metavar="N|real|FILE",
         help=f"trajectories sampled over the tuning environments (default {DEFAULT_TRAJECTORIES}); or 'real': "
-        "MIT PlaceLab subject 1's first week replayed on mitlab1 (split by day into training and "
-        "validation), tested on its second week; or a trajectory file recorded in the --envs (README 'Your own "
-        "data'): split by environment, or in time for one environment (the last third validates)",
+        "subject 1's first week of the MIT activity data replayed on mitlab1 (split by day into training and "
+        "validation), tested on its second week; or a trajectory file recorded in the --envs (docs/own-data.md): split by environment, or in time for one environment (the last third validates)",
     )
     p.add_argument(
         "--test-trajectories",
@@ -86,23 +85,12 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
         "file recorded there (without --test-envs: on the tuning environments, as --trajectories real tests on "
         "the second week)",
     )
-    p.add_argument(
-        "--train",
-        default=None,
-        metavar="FILE|generated|mitlab1",
-        help="the sequences the interaction model I and the Q-learning baseline learn from (as for jaxplace "
-        "evaluate; default 'generated', 'mitlab1' with --trajectories real)",
-    )
-    p.add_argument(
-        "--interaction",
-        default=None,
-        metavar="FILE|generated|mitlab1",
-        help="the interaction model I: a 17x17 matrix file as in scenario files, or a name as --train",
-    )
+    cli_args.add_train(p, "as for jaxplace evaluate; default 'generated', 'mitlab1' with --trajectories real")
+    cli_args.add_interaction(p)
     p.add_argument(
         "--steps", type=positive_int, default=DEFAULT_STEPS, help=f"optimiser steps at most (default {DEFAULT_STEPS})"
     )
-    p.add_argument("--seed", type=seed, default=0, help="seed of the homes, trajectories and noise (default 0)")
+    cli_args.add_seed(p, "the homes, trajectories and noise")
     p.add_argument("--learning-rate", type=positive, default=0.05, help="peak learning rate of Adam (default 0.05)")
     p.add_argument(
         "--travel-weight",
@@ -111,31 +99,11 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
         metavar="S_PER_M",
         help="assistance objective: seconds added per metre travelled (default 0.01)",
     )
-    p.add_argument(
-        "--dynamics",
-        default="kinematic",
-        metavar="NAME",
-        help="robot motion of the exact closed-loop checks and Table I: 'kinematic' (default) or 'mjx' (simulated "
-        "bases, as for jaxplace evaluate); the surrogate's soft robot is the same for both",
-    )
-    p.add_argument(
-        "--devices",
-        type=positive_int,
-        default=None,
-        metavar="N",
-        help="local devices to shard the training and validation data over (data-parallel gradients; default: all)",
-    )
-    p.add_argument("--out", default=DEFAULT_OUT, metavar="DIR", help=f"output folder (default {DEFAULT_OUT}/)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    return p
-
-
-def add_parser(subparsers, render_loss) -> argparse.ArgumentParser:
-    """Register ``tune`` on the CLI's subparsers. ``render_loss(history, best_step)``
-    returns ``loss.png``'s bytes (the figures live in the edge layer)."""
-    p = subparsers.add_parser("tune", help="fit the planner's parameters by gradient (relaxed planner, optax)")
-    add_arguments(p)
-    p.set_defaults(func=lambda args: run(args, render_loss))
+    cli_args.add_dynamics(p, " of the exact closed-loop checks and Table I (the surrogate's soft robot is the same for both)")
+    cli_args.add_devices(p, "the training and validation data (data-parallel gradients)")
+    cli_args.add_out(p, DEFAULT_OUT)
+    cli_args.add_quiet(p)
+    p.set_defaults(func=run)
     return p
 
 
@@ -162,45 +130,41 @@ def config_of(args):
     )
 
 
-def run(args, render_loss) -> int:
-    """The ``tune`` command: returns the exit status (2 on bad input)."""
-    from jaxplace.errors import InputError
+def run(args) -> int:
+    """The ``tune`` command: returns the exit status (errors raise ``InputError``)."""
     from jaxplace.evaluation.tune import OUTPUT_FILES, output_files, tune
     from jaxplace.formats.files import check_output_dir, write_folder
+    from jaxplace.plots.tuning import loss_png
 
     bars = []
+    check_output_dir(args.out, OUTPUT_FILES)
+    config = config_of(args)
+    log = progress = None
+    if not args.quiet:
+
+        def log(msg):
+            while bars:  # the fit is over
+                bars.pop().close()
+            print(f"{PROG} tune: {msg}", file=sys.stderr)
+
+        from tqdm import tqdm
+
+        def progress(step, train, val):
+            if not bars:  # made at the first step, after the setup's messages
+                bars.append(tqdm(total=config.fit.steps, desc="tuning", unit="step", file=sys.stderr))
+            bars[0].update(1)
+            post = {"train": f"{train:.4f}"}
+            if math.isfinite(val):
+                post["validation"] = f"{val:.4f}"
+            bars[0].set_postfix(post, refresh=False)
+
     try:
-        check_output_dir(args.out, OUTPUT_FILES)
-        config = config_of(args)
-        log = progress = None
-        if not args.quiet:
-
-            def log(msg):
-                while bars:  # the fit is over
-                    bars.pop().close()
-                print(f"{PROG} tune: {msg}", file=sys.stderr)
-
-            from tqdm import tqdm
-
-            def progress(step, train, val):
-                if not bars:  # made at the first step, after the setup's messages
-                    bars.append(tqdm(total=config.fit.steps, desc="tuning", unit="step", file=sys.stderr))
-                bars[0].update(1)
-                post = {"train": f"{train:.4f}"}
-                if math.isfinite(val):
-                    post["validation"] = f"{val:.4f}"
-                bars[0].set_postfix(post, refresh=False)
-
-        try:
-            res = tune(config, progress=progress, log=log)
-        finally:
-            for b in bars:
-                b.close()
-        files = output_files(res, render_loss(res.fit.history, res.fit.best_step))
-        write_folder(args.out, files)
-    except InputError as e:
-        print(f"{PROG}: error: {' '.join(str(e).split())}", file=sys.stderr)
-        return EXIT_USAGE
+        res = tune(config, progress=progress, log=log)
+    finally:
+        for b in bars:
+            b.close()
+    files = output_files(res, loss_png(res.fit.history, res.fit.best_step))
+    write_folder(args.out, files)
     if not args.quiet:
         print(res.table_markdown)
         print("tuned parameters: " + ", ".join(f"{k}={v:.4g}" for k, v in res.values.items()))
@@ -208,4 +172,4 @@ def run(args, render_loss) -> int:
     return 0
 
 
-__all__ = ["add_arguments", "add_parser", "config_of", "run"]
+__all__ = ["DEFAULT_OUT", "add_parser", "config_of", "run"]

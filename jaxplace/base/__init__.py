@@ -1,0 +1,7 @@
+"""Layer 0: what every other layer stands on.
+
+``errors`` (input errors naming the file and field), ``grid`` (the grid topology and
+SPEC 2's step rule), ``padding`` (static shapes for inputs of different sizes),
+``devices`` (a batch axis sharded over devices and processes), ``entry`` (public
+functions compiled when called plainly).
+"""
