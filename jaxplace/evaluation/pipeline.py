@@ -20,7 +20,7 @@ from typing import NamedTuple
 import numpy as np
 
 from jaxplace.base.errors import InputError
-from jaxplace.evaluation import inputs
+from jaxplace.evaluation import inputs, provenance
 from jaxplace.evaluation.report import PAPER_TABLE1, summarise
 from jaxplace.sim.dynamics import KINEMATIC, Dynamics
 from jaxplace.sim.settings import Protocol, setting_value
@@ -204,9 +204,6 @@ def evaluation(
 ) -> Evaluation:
     """Summaries and the record of every setting and seed, from a setup and the
     closed loop's ``result`` over all of its trajectories."""
-    import jax
-
-    import jaxplace
     from jaxplace.sim import qlearning
     from jaxplace.sim.metrics import METRICS
 
@@ -216,30 +213,18 @@ def evaluation(
     per = {m: np.asarray(getattr(result.metrics, m)) for m in METRICS}
     summary = summarise(per, approaches, reference)
     record = {
-        "command": "jaxplace evaluate",
-        "jaxplace_version": jaxplace.__version__,
-        "jax_version": jax.__version__,
-        "device": str(jax.devices()[0]),
-        "devices": devices or [str(jax.devices()[0])],
+        **provenance.header("jaxplace evaluate", devices),
         "processes": processes,
         "seed": seed,
-        "seeds": {
-            "training_sequences": su.training_source,
-            "trajectories": su.trajectory_source,
-            "qlearning_paths": f"sampling.training_paths(seed={seed}) (stream 'qlearning')",
-            "heading_noise": f"jax.random.fold_in(PRNGKey({seed}), trajectory index)",
-        },
+        "seeds": provenance.seeds(seed, su.training_source, su.trajectory_source),
         "trajectories": int(len(n_obj)),
         "environments": [
-            {
-                "name": e.name,
-                "source": lab,
-                "shape": list(e.shape),
-                "resolution": e.resolution,
-                "free_area_m2": float(e.free.sum()) * e.resolution**2,
-                "objects": e.num_objects,
-                "waypoints": int(np.asarray(world.wp_valid[i]).sum()),
-            }
+            provenance.environment(
+                e,
+                lab,
+                free_area_m2=float(e.free.sum()) * e.resolution**2,
+                waypoints=int(np.asarray(world.wp_valid[i]).sum()),
+            )
             for i, (e, lab) in enumerate(zip(su.envs, su.labels))
         ],
         "approaches": list(approaches),

@@ -74,8 +74,9 @@ def _fmt_p(p) -> str:
     return f"{p:.2g}" if p >= 1e-4 else f"{p:.1e}"
 
 
-def _metric_tables(summary: dict, approaches, reference: str, metrics) -> list[str]:
-    """Markdown lines: means and stds of ``metrics``, then the paired t-tests."""
+def _metric_tables(summary: dict, approaches, reference: str, metrics, labels: dict) -> list[str]:
+    """Markdown lines: means and stds of ``metrics``, then the paired t-tests
+    (``labels``: each approach's row label)."""
     head = METRIC_LABELS
     lines = [
         "| Approach | " + " | ".join(f"{head[m]} ({BETTER[m]} is better)" for m in metrics) + " |",
@@ -83,10 +84,10 @@ def _metric_tables(summary: dict, approaches, reference: str, metrics) -> list[s
     ]
     for name in approaches:
         cells = [f"{_fmt(summary[name][m]['mean'])} ± {_fmt(summary[name][m]['std'])}" for m in metrics]
-        lines.append(f"| {LABELS.get(name, name)} | " + " | ".join(cells) + " |")
+        lines.append(f"| {labels.get(name, name)} | " + " | ".join(cells) + " |")
     lines += [
         "",
-        f"Paired t-tests, {LABELS.get(reference, reference)} against each approach (two-sided, alpha = 0.05; "
+        f"Paired t-tests, {labels.get(reference, reference)} against each approach (two-sided, alpha = 0.05; "
         "t > 0: the reference has the larger value):",
         "",
         "| Against | " + " | ".join(f"{head[m]}: t, p" for m in metrics) + " |",
@@ -100,19 +101,29 @@ def _metric_tables(summary: dict, approaches, reference: str, metrics) -> list[s
             e = summary[name][m]
             sig = "" if e["p"] is None or e["p"] >= 0.05 else " *"
             cells.append(f"{_fmt(e['t'])}, {_fmt_p(e['p'])}{sig}")
-        lines.append(f"| {LABELS.get(name, name)} | " + " | ".join(cells) + " |")
+        lines.append(f"| {labels.get(name, name)} | " + " | ".join(cells) + " |")
     return lines
 
 
-def table_markdown(summary: dict, approaches, reference: str, meta: dict) -> str:
-    """Table I and the comfort of the person, with paired t-tests (Markdown)."""
+def table_markdown(
+    summary: dict,
+    approaches,
+    reference: str,
+    meta: dict,
+    *,
+    title: str = "Table I (jaxplace evaluate)",
+    labels: dict | None = None,
+) -> str:
+    """Table I and the comfort of the person, with paired t-tests (Markdown).
+    ``labels``: row labels of approaches, over ``sim.policies.LABELS``."""
+    labels = {**LABELS, **(labels or {})}
     lines = [
-        "# Table I (jaxplace evaluate)",
+        f"# {title}",
         "",
         f"{meta['trajectories']} trajectories in {meta['environments']} environments, seed {meta['seed']}; "
         "mean ± std over trajectories (time until assistance: over trajectories with at least one call).",
         "",
-        *_metric_tables(summary, approaches, reference, TABLE1_METRICS),
+        *_metric_tables(summary, approaches, reference, TABLE1_METRICS, labels),
         "",
         "## Comfort of the person",
         "",
@@ -120,7 +131,7 @@ def table_markdown(summary: dict, approaches, reference: str, meta: dict) -> str
         "the closest it came, and how often per minute it turned back (direction of travel turning by more "
         "than 90 degrees within one second while moving).",
         "",
-        *_metric_tables(summary, approaches, reference, COMFORT_METRICS),
+        *_metric_tables(summary, approaches, reference, COMFORT_METRICS, labels),
         "",
         "`*`: significant at p < 0.05.",
         "",

@@ -1,0 +1,162 @@
+"""What tuning reports: Table I on the held-out data, the record (``report.json``)
+and the files ``jaxplace tune`` writes.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from jaxplace.evaluation.tune.fit import History
+from jaxplace.evaluation.tune.space import TUNED
+
+TUNED_NAME = "jaxplace_tuned"
+
+
+TUNED_LABEL = "jaxplace, tuned parameters"
+
+
+def summary(result, names) -> dict:
+    from jaxplace.evaluation.report import summarise
+    from jaxplace.sim.metrics import METRICS
+
+    per = {m: np.asarray(getattr(result.metrics, m)) for m in METRICS}
+    return summarise(per, tuple(names), names[0])
+
+
+def table(summary_: dict, names: tuple, test, seed: int) -> str:
+    """Table I on the held-out data ``test`` (a ``pipeline.Setup``): tuned jaxplace
+    (``TUNED_NAME``) against every approach at SPEC's parameters, in Markdown."""
+    from jaxplace.evaluation.report import table_markdown
+
+    n_test = int(np.asarray(test.trajectories.env).shape[0])
+    meta = {"trajectories": n_test, "environments": len(test.envs), "seed": seed}
+    return table_markdown(
+        summary_,
+        names,
+        TUNED_NAME,
+        meta,
+        title="Table I on held-out data (jaxplace tune)",
+        labels={TUNED_NAME: TUNED_LABEL, "jaxplace": "jaxplace, SPEC parameters"},
+    )
+
+
+def objective_record(o) -> dict:
+    return {k: float(np.asarray(v)) for k, v in o._asdict().items()}
+
+
+def record(config, data, st, defaults: dict, tuned: dict, result, objectives: dict, exact_val: dict, table_, names, timing) -> dict:
+    """``report.json`` (without its Markdown table): every setting and seed, the
+    splits, the fit, the objectives and the exact closed-loop metrics."""
+    from jaxplace.base import devices
+    from jaxplace.evaluation import provenance
+    from jaxplace.evaluation.tune.config import GENERATOR_SEED
+
+    su, su_test, seed = data.setup, data.test, int(config.seed)
+    real = config.trajectories == "real"
+    ss = st.streams
+    moved = {
+        k: {"default": defaults[k], "tuned": tuned[k], "ratio": tuned[k] / defaults[k] if defaults[k] else None}
+        for k in TUNED
+    }
+    gen = f"envs.generator seed {GENERATOR_SEED + seed}"
+    n_test = int(np.asarray(su_test.trajectories.env).shape[0])
+    return {
+        **provenance.header("jaxplace tune", devices.describe(data.mesh)),
+        "objective": config.objective,
+        "seed": seed,
+        "seeds": {
+            "tuning_environments": gen if config.envs is None and not real else "given (--envs)",
+            "training_sequences": su.training_source,
+            "interaction": su.interaction_given or f"learned from {su.interaction_source}",
+            "tuning_trajectories": [data.train.description, data.validation.description],
+            "test_trajectories": su_test.trajectory_source,
+            "heading_noise": provenance.HEADING_NOISE.format(seed=seed, within=" within each split"),
+        },
+        "splits": {
+            sp.name: {
+                "environments": list(sp.envs),
+                "trajectories": int(np.asarray(sp.trajectories.env).shape[0]),
+                "calls": int(ss[sp.name].calls.sum()),
+                "planner_updates": int(np.asarray(ss[sp.name].stream.active).sum()),
+                "description": sp.description,
+            }
+            for sp in (data.train, data.validation)
+        },
+        "test": {
+            "environments": [e.name for e in su_test.envs],
+            "trajectories": n_test,
+            "description": su_test.trajectory_source,
+        },
+        "tuned_parameters": dict(TUNED),
+        "defaults": defaults,
+        "params": tuned,
+        "moved": moved,
+        "fit": {
+            **config.fit._asdict(),
+            "best_step": result.best_step,
+            "steps_run": result.history.step[-1],
+            "stopped_early": result.stopped_early,
+            "seconds": round(result.seconds, 3),
+            "first_step_seconds": round(result.compile_seconds, 3),
+            "optimizer": "optax.chain(clip_by_global_norm(clip), "
+            "adam(warmup_cosine_decay_schedule(0, learning_rate, warmup, steps)))",
+        },
+        "temperatures": config.temps._asdict(),
+        "surrogate_settings": config.surrogate._asdict(),
+        "embedding": {n: [e._asdict() for e in v.embedding] for n, v in ss.items()},
+        "candidates_padded": st.candidates,
+        "lanes": st.lanes,
+        "dynamics": config.dynamics,
+        "settings": su.protocol.to_dict(),
+        "objectives": objectives,
+        "exact": {"validation": exact_val, "test": {"approaches": list(names), "summary": table_}},
+        "timing_s": timing,
+    }
+
+
+def params_json(values: dict) -> str:
+    """``params.json``: the tuned parameters under the keys of a scenario's ``params``."""
+    import json
+
+    return json.dumps({k: float(values[k]) for k in TUNED}, indent=1, allow_nan=False) + "\n"
+
+
+def history_csv(h: History) -> str:
+    """``history.csv``: step, training and validation objective, seconds since the start."""
+    import csv
+    import io
+
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["step", "train", "validation", "seconds"])
+    for step, tr, va, sec in zip(h.step, h.train, h.validation, h.seconds):
+        w.writerow([step] + ["" if not math.isfinite(x) else repr(float(x)) for x in (tr, va)] + [f"{sec:.3f}"])
+    return buf.getvalue()
+
+
+#: The files ``jaxplace tune`` writes.
+OUTPUT_FILES = ("params.json", "history.csv", "loss.png", "report.json")
+
+
+def output_files(res, loss_png: bytes) -> dict[str, str | bytes]:
+    """The contents of every file ``jaxplace tune`` writes for a ``run.TuneResult``
+    (``loss_png``: the figure)."""
+    import json
+
+    from jaxplace.evaluation.report import json_safe
+
+    report = json_safe({**res.record, "table1_markdown": res.table_markdown})
+    return {
+        "params.json": params_json(res.values),
+        "history.csv": history_csv(res.fit.history),
+        "loss.png": loss_png,
+        "report.json": json.dumps(report, indent=1, allow_nan=False) + "\n",
+    }
+
+
+__all__ = [
+    "objective_record",
+    "record",
+    "table","OUTPUT_FILES", "TUNED_LABEL", "TUNED_NAME", "history_csv", "output_files", "params_json", "summary"]

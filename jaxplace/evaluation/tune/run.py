@@ -1,0 +1,253 @@
+"""Tuning, stage by stage (``tune``), and the exact closed loop that checks a setting
+(``exact_metrics``).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxplace.core.planner import Model
+from jaxplace.evaluation.tune import report
+from jaxplace.evaluation.tune.config import (
+    Split,
+    TuneConfig,
+    check_config,
+    env_splits,
+    order_splits,
+    week_splits,
+)
+from jaxplace.evaluation.tune.fit import Fit, fit
+from jaxplace.evaluation.tune.report import TUNED_NAME, summary
+from jaxplace.evaluation.tune.space import (
+    decode,
+    default_values,
+    encode,
+    host_values,
+    protocol_with,
+    world_with_eps_d,
+)
+from jaxplace.sim.driver import simulate
+from jaxplace.sim.dynamics import KINEMATIC, Dynamics
+from jaxplace.sim.settings import Protocol
+from jaxplace.sim.world import World
+
+
+def exact_metrics(
+    values: dict,
+    protocol: Protocol,
+    world: World,
+    model: Model,
+    trajectories,
+    seed: int,
+    approaches: Sequence[str] = ("jaxplace",),
+    chunk: int = 128,
+    dynamics: Dynamics = KINEMATIC,
+):
+    """The exact closed loop (``sim.driver.simulate``) with a setting of the tuned
+    parameters: a ``Result`` of numpy arrays, metrics ``[N, A]``. ``dynamics``: a
+    backend of ``sim.dynamics.BACKENDS``."""
+    p = protocol_with(protocol, values)
+    w = world_with_eps_d(world, p.fields.eps_d)
+    return simulate(p, w, trajectories, tuple(approaches), model, seed=seed, chunk=chunk, dynamics=dynamics)
+
+
+def mean_metrics(result, a: int = 0) -> dict[str, float]:
+    """Table I's means of approach ``a`` (time until assistance over trajectories with calls)."""
+    m = result.metrics
+    tta = np.asarray(m.time_to_assist_s)[:, a]
+    return {
+        "time_to_assist_s": float(np.nanmean(tta)) if np.isfinite(tta).any() else float("nan"),
+        "distance_to_person_m": float(np.nanmean(np.asarray(m.distance_to_person_m)[:, a])),
+        "distance_travelled_m": float(np.mean(np.asarray(m.distance_travelled_m)[:, a])),
+        "calls": int(np.asarray(m.calls)[:, a].sum()),
+    }
+
+
+class TuneResult(NamedTuple):
+    values: dict  # tuned setting (host floats, TUNED keys)
+    defaults: dict
+    fit: Fit
+    record: dict  # report.json
+    table_markdown: str  # the exact Table I on the held-out data
+
+
+class TuneData(NamedTuple):
+    """The data of a tuning run (``prepare``): the tuning setup and its splits, and
+    the held-out setup Table I runs on."""
+
+    setup: object  # pipeline.Setup of the tuning environments
+    train: Split
+    validation: Split
+    test: object  # pipeline.Setup of the held-out data (the tuning setup for 'real')
+    dynamics: object  # sim.dynamics.Dynamics of the exact checks
+    mesh: object  # the devices the lanes are sharded over
+
+
+class TuneStreams(NamedTuple):
+    """The relaxed planner's inputs of each split (``streams``)."""
+
+    streams: dict  # split name -> surrogate.Streams
+    inputs: dict  # split name -> surrogate.Inputs (sharded over the mesh)
+    candidates: int  # candidate cells each environment is padded to
+    lanes: int  # streams per environment
+
+
+def prepare(config: TuneConfig, say: Callable[[str], None]) -> TuneData:
+    """Check the config, set up the tuning and held-out data, split the tuning data."""
+    from jaxplace.base import devices
+    from jaxplace.evaluation import inputs, pipeline
+
+    env_list, test_list = check_config(config)
+    dynamics = inputs.dynamics(config.dynamics)
+    mesh = devices.mesh_for(config.devices)
+    seed = int(config.seed)
+    real = config.trajectories == "real"
+    say("setting up the tuning environments")
+    data = dict(training=config.train, interaction=config.interaction)
+    su = pipeline.setup(env_list, config.trajectories, seed, **data)
+    if real:
+        train, val = week_splits(su, seed)
+    elif not isinstance(config.trajectories, int) and len(su.envs) == 1:
+        train, val = order_splits(su)
+    else:
+        train, val = env_splits(su)
+    if real:
+        su_test = su
+    else:
+        say("setting up the held-out data")
+        su_test = pipeline.setup(test_list, config.test_trajectories, seed, **data)
+    return TuneData(su, train, val, su_test, dynamics, mesh)
+
+
+def streams(config: TuneConfig, data: TuneData, say: Callable[[str], None]) -> TuneStreams:
+    """What the planner sees along every trajectory of both splits, packed into the
+    relaxed planner's inputs (``surrogate.build_streams``, ``surrogate.inputs_of``)."""
+    from jaxplace.base import devices
+    from jaxplace.evaluation.surrogate import build_streams, candidate_count, inputs_of
+
+    su, mesh = data.setup, data.mesh
+    say("simulating the person along every trajectory")
+    n_cand = candidate_count(su.world, su.model, range(len(su.envs)))
+    lanes = config.lanes or (1 if jax.default_backend() == "cpu" else 16)
+    ss = {
+        sp.name: build_streams(
+            su.protocol,
+            su.world,
+            su.model,
+            sp.trajectories,
+            int(config.seed),
+            sp.env_index,
+            num_candidates=n_cand,
+            dims=config.dims,
+            lanes=lanes,
+            lane_multiple=mesh.size,
+        )
+        for sp in (data.train, data.validation)
+    }
+    inp = {k: inputs_of(v, su.model, config.temps, config.surrogate, su.protocol.planner) for k, v in ss.items()}
+    if mesh.size > 1:  # data parallel: each device plans its lanes, the mean over lanes is reduced across them
+        inp = {
+            k: v._replace(data=devices.shard(v.data, mesh), stream=devices.shard(v.stream, mesh))
+            for k, v in inp.items()
+        }
+    return TuneStreams(ss, inp, n_cand, lanes)
+
+
+def objectives(values: dict, inp: dict, n_max: int) -> dict:
+    """Both objectives and the exact planner's belief at each setting of ``values``
+    (name -> setting), on each split of ``inp``."""
+    from jaxplace.evaluation.surrogate import exact_prediction_jit, objective_jit
+
+    out = {}
+    for name, vals in values.items():
+        jv = {k: jnp.asarray(v, jnp.float32) for k, v in vals.items()}
+        out[name] = {}
+        for split in ("train", "validation"):
+            o = report.objective_record(objective_jit(jv, inp[split], kind="assistance", n_max=n_max))
+            nll, top1, top3 = exact_prediction_jit(jv, inp[split], n_max=n_max)
+            o["exact_belief"] = {"nll": float(nll), "top1": float(top1), "top3": float(top3)}
+            out[name][split] = o
+    return out
+
+
+def exact_checks(config: TuneConfig, data: TuneData, defaults: dict, tuned: dict, say: Callable[[str], None]):
+    """The exact closed loop at both settings: means on the validation split, and
+    Table I on the held-out data (tuned jaxplace beside every approach at the
+    defaults). Returns ``(validation means, Table I summary, its approach names)``."""
+    su, su_test, seed = data.setup, data.test, int(config.seed)
+    say("exact closed loop on the validation split")
+    exact_val = {}
+    for name, vals in (("default", defaults), ("tuned", tuned)):
+        r = exact_metrics(
+            vals, su.protocol, su.world, su.model, data.validation.trajectories, seed, chunk=config.chunk,
+            dynamics=data.dynamics,
+        )
+        exact_val[name] = mean_metrics(r)
+    say("exact closed loop on the held-out data (Table I)")
+    approaches = tuple(config.approaches)
+    args = (su_test.protocol, su_test.world, su_test.model, su_test.trajectories, seed)
+    base_res = exact_metrics(defaults, *args, approaches, config.chunk, data.dynamics)
+    tuned_res = exact_metrics(tuned, *args, ("jaxplace",), config.chunk, data.dynamics)
+    merged = jax.tree_util.tree_map(
+        lambda a, b: np.concatenate([b, a], axis=1) if np.ndim(a) == 2 else a, base_res, tuned_res
+    )
+    names = (TUNED_NAME, *approaches)
+    return exact_val, summary(merged, names), names
+
+
+def tune(
+    config: TuneConfig = TuneConfig(),
+    *,
+    progress: Callable[[int, float, float], None] | None = None,
+    log: Callable[[str], None] | None = None,
+) -> TuneResult:
+    """Tune, check with the exact closed loop, and report (nothing written). Raises
+    ``InputError`` for bad input before anything is compiled. ``progress(step, train,
+    validation)`` after each optimiser step; ``log(message)`` at each stage."""
+    from jaxplace.evaluation.surrogate import objective
+
+    say = log or (lambda msg: None)
+    t0 = time.perf_counter()
+    data = prepare(config, say)
+    timing = {"setup": round(time.perf_counter() - t0, 3)}
+    t1 = time.perf_counter()
+    st = streams(config, data, say)
+    timing["streams"] = round(time.perf_counter() - t1, 3)
+    n_max, kind = data.setup.protocol.static.n_max, config.objective
+
+    def loss(z, i):
+        return objective(decode(z), i, kind=kind, n_max=n_max).loss
+
+    say(f"tuning ({kind}, at most {config.fit.steps} steps)")
+    defaults = default_values(float(data.setup.envs[0].resolution))
+    result = fit(loss, st.inputs["train"], st.inputs["validation"], encode(defaults), config.fit, progress)
+    tuned = host_values(decode(result.best))
+    timing["fit"] = round(result.seconds, 3)
+    objs = objectives({"default": defaults, "tuned": tuned}, st.inputs, n_max)
+    t2 = time.perf_counter()
+    exact_val, table, names = exact_checks(config, data, defaults, tuned, say)
+    timing["exact"] = round(time.perf_counter() - t2, 3)
+    timing["total"] = round(time.perf_counter() - t0, 3)
+    md = report.table(table, names, data.test, int(config.seed))
+    rec = report.record(config, data, st, defaults, tuned, result, objs, exact_val, table, names, timing)
+    return TuneResult(tuned, defaults, result, rec, md)
+
+
+__all__ = [
+    "TuneData",
+    "TuneResult",
+    "TuneStreams",
+    "exact_checks",
+    "exact_metrics",
+    "mean_metrics",
+    "objectives",
+    "prepare",
+    "streams",
+    "tune",
+]

@@ -1,0 +1,116 @@
+"""The tuned parameters and their unconstrained coordinates (``encode`` / ``decode``),
+their defaults, the random-search box, and a ``Protocol`` or world with a setting of them.
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array
+
+from jaxplace.core.params import Params
+from jaxplace.core.utility import inverse_distance
+from jaxplace.sim.settings import Protocol
+from jaxplace.sim.world import World
+
+#: The tuned parameters, by the key of a scenario file's ``params``, and how each is
+#: kept in its range: "exp" (> 0), "softplus" (>= 0), "angle" ((0, pi)).
+TUNED: dict[str, str] = {
+    "alpha_a": "softplus",
+    "alpha_t": "softplus",
+    "eps_a": "exp",
+    "eps_t": "exp",
+    "away_angle": "angle",
+    "min_speed": "exp",
+    "sig_k": "softplus",
+    "eps_d": "exp",
+}
+
+
+def default_values(resolution: float = 0.25) -> dict[str, float]:
+    """SPEC's values of the tuned parameters (``eps_d``: one cell)."""
+    p = Params()
+    out = {k: float(getattr(p, k)) for k in TUNED if k != "eps_d"}
+    out["eps_d"] = float(resolution)
+    return {k: out[k] for k in TUNED}
+
+
+def _softplus_inv(x: float) -> float:
+    return x + math.log(-math.expm1(-x)) if x < 20 else x
+
+
+def encode(values: dict[str, float]) -> dict[str, Array]:
+    """Unconstrained coordinates ``z`` of a setting (the inverse of ``decode``)."""
+    out = {}
+    for k, how in TUNED.items():
+        v = float(values[k])
+        if how == "exp":
+            z = math.log(v)
+        elif how == "softplus":
+            z = _softplus_inv(max(v, 1e-6))
+        else:
+            q = min(max(v / math.pi, 1e-6), 1 - 1e-6)
+            z = math.log(q / (1 - q))
+        out[k] = jnp.asarray(z, jnp.float32)
+    return out
+
+
+def decode(z: dict[str, Array]) -> dict[str, Array]:
+    """A setting from unconstrained coordinates: every value in its valid range."""
+    out = {}
+    for k, how in TUNED.items():
+        if how == "exp":
+            out[k] = jnp.exp(z[k])
+        elif how == "softplus":
+            out[k] = jax.nn.softplus(z[k])
+        else:
+            out[k] = jnp.pi * jax.nn.sigmoid(z[k])
+    return out
+
+
+def host_values(values: dict) -> dict[str, float]:
+    """A setting as plain floats (JSON)."""
+    return {k: float(np.asarray(values[k])) for k in TUNED}
+
+
+#: The box random search draws from (``random_values``): (low, high, "lin" or "log").
+RANDOM_BOX: dict[str, tuple[float, float, str]] = {
+    "alpha_a": (0.0, 3.0, "lin"),
+    "alpha_t": (0.0, 3.0, "lin"),
+    "eps_a": (0.01, 1.0, "log"),
+    "eps_t": (0.01, 2.0, "log"),
+    "away_angle": (0.3, 3.1, "lin"),
+    "min_speed": (0.05, 1.0, "log"),
+    "sig_k": (0.0, 3.0, "lin"),
+    "eps_d": (0.1, 20.0, "log"),
+}
+
+
+def random_values(rng: np.random.Generator) -> dict[str, float]:
+    """A random setting from ``RANDOM_BOX`` (uniform, or log-uniform for scales)."""
+    out = {}
+    for k, (lo, hi, how) in RANDOM_BOX.items():
+        out[k] = (
+            float(rng.uniform(lo, hi)) if how == "lin" else float(math.exp(rng.uniform(math.log(lo), math.log(hi))))
+        )
+    return out
+
+
+def world_with_eps_d(world: World, eps_d) -> World:
+    """``world`` with the utility's inverse distances for ``eps_d`` (as ``build_world``
+    with ``FieldConfig(eps_d=eps_d)`` computes them)."""
+    inv = jax.vmap(inverse_distance, in_axes=(0, None))(world.fields.dist, jnp.asarray(eps_d, jnp.float32))
+    return world._replace(fields=world.fields._replace(inv_dist=inv))
+
+
+def protocol_with(protocol: Protocol, values: dict) -> Protocol:
+    """``protocol`` with a setting of the tuned parameters (host floats)."""
+    v = host_values(values)
+    planner = protocol.planner._replace(**{k: v[k] for k in TUNED if k in Params._fields})
+    return protocol._replace(planner=planner, fields=protocol.fields._replace(eps_d=v["eps_d"]))
+
+
+__all__ = ["RANDOM_BOX", "TUNED", "decode", "default_values", "encode", "host_values", "protocol_with", "random_values", "world_with_eps_d"]
