@@ -65,7 +65,7 @@ def main(argv=None) -> int:
         for sp in (train, val)
     }
     inp = {
-        k: surrogate.inputs_of(v, su.model, config.temps, config.surrogate, su.protocol.planner) for k, v in ss.items()
+        k: surrogate.inputs_of(v, su.model, config.temps, config.surrogate, su.protocol.planner, su.protocol.sim) for k, v in ss.items()
     }
 
     def loss(z, i):

@@ -85,7 +85,10 @@ def jax_inputs(sc: ref.Scenario, explicit_eps_d: bool):
     obs = jp.make_observation(
         sc.person, np.float32(sc.theta), np.float32(sc.speed), sc.last_object, sc.last_class, sc.robot
     )
-    params = Params(sc.eps_a, sc.eps_t, sc.alpha_a, sc.alpha_t, sc.away_angle, sc.f_update, sc.min_speed).as_arrays()
+    params = Params(
+        eps_a=sc.eps_a, eps_t=sc.eps_t, alpha_a=sc.alpha_a, alpha_t=sc.alpha_t, away_angle=sc.away_angle,
+        f_update=sc.f_update, min_speed=sc.min_speed,
+    ).as_arrays()
     return params, scene, config, model, obs
 
 

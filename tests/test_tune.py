@@ -36,6 +36,7 @@ from jaxplace.evaluation import surrogate, tune
 from jaxplace.evaluation.planning import plan_scenarios
 from jaxplace.formats.environment import Environment
 from jaxplace.formats.scenario import load_scenarios
+from jaxplace.sim.settings import SimParams
 from jaxplace.sim.world import build_world, scene
 
 COLD = Temperatures(tau_w=1e-6, tau_u=1e-4, tau_away=1e-6, tau_v=1e-6)
@@ -219,6 +220,7 @@ def synthetic_inputs(world, e: int, model, sizes: tuple[int, ...], seed: int):
                 COLD.as_arrays(),
                 surrogate.AssistanceSettings().as_arrays(),
                 Params().as_arrays(),
+                SimParams().as_arrays(),
                 jnp.ones((1,), bool),
             )
         )

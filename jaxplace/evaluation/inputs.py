@@ -88,18 +88,12 @@ def overrides(items: list[str]) -> dict:
 
 
 def params_file(path) -> dict:
-    """A parameters file for ``--params`` (``formats.scenario.load_params_file``) as
-    ``settings.SETTINGS`` values, each checked against its setting's range
-    (``InputError`` naming the file and the key)."""
+    """A parameters file for ``--params`` (``formats.scenario.load_params_file``: every
+    key a setting of a scenario's ``params``, every value within its range) as
+    ``{key: value}``; ``InputError`` naming the file and the key otherwise."""
     from jaxplace.formats.scenario import load_params_file
 
-    values = load_params_file(path)
-    for key, value in values.items():
-        try:
-            settings_mod.check_value(key, value)
-        except ValueError as e:
-            raise InputError(str(e).partition(": ")[2], file=str(path), field=key) from None
-    return values
+    return load_params_file(path)
 
 
 def protocol(

@@ -81,7 +81,7 @@ def _records_one(sim: SimParams, world: EnvWorld, traj: TrajectoryArrays, static
 
         def inner(p, i):
             t0 = (u * spu + i).astype(jnp.float32) * jnp.float32(dt)
-            return person_step(p, traj, world, t0, dt, static.person_moves)[0], None
+            return person_step(p, traj, world, t0, static)[0], None
 
         person, _ = jax.lax.scan(inner, person, jnp.arange(spu))
         return person, rec
@@ -361,11 +361,10 @@ def build_streams(
 
 
 class AssistanceSettings(NamedTuple):
-    """The assistance surrogate's settings (dynamic floats)."""
+    """The assistance surrogate's own settings (dynamic floats); the robot's speed and
+    assist radius are the closed loop's (``SimParams``), one move per planner update
+    (``Params.f_update``)."""
 
-    robot_speed: float = 0.6  # m/s (the simulation's)
-    assist_radius: float = 0.5  # m (the simulation's)
-    f_update: float = 2.0  # Hz: one robot move per planner update
     travel_weight: float = 0.01  # s per metre travelled, added to the time until assistance
     smooth_m: float = 0.05  # m, width of the smooth step at the assist radius and of the smooth minima
 
@@ -392,11 +391,13 @@ def soft_robot(
     data: EnvData,
     stream: Stream,
     settings: AssistanceSettings,
+    sim: SimParams,
+    f_update: Float[Array, ""],
 ) -> tuple[Float[Array, " S"], Float[Array, " S"]]:
-    """Drive the soft robot through one stream: returns, per update, the distance it
-    moved (m) and the surrogate time until assistance of a call ending the update (s;
-    0 where none)."""
-    step = settings.robot_speed / settings.f_update
+    """Drive the soft robot through one stream at ``sim.robot_speed``, one move per
+    planner update (``f_update``): returns, per update, the distance it moved (m) and
+    the surrogate time until assistance of a call ending the update (s; 0 where none)."""
+    step = sim.robot_speed / f_update
     eps = settings.smooth_m
     emb = data.embed
 
@@ -413,7 +414,7 @@ def soft_robot(
         travel = jnp.where(active, _smooth_norm(r_new - r, eps), 0.0)
         obj = emb[jnp.maximum(c_c, 0)]
         d = _smooth_norm(obj - r_new, eps)
-        tta = d * jax.nn.sigmoid((d - settings.assist_radius) / eps) / settings.robot_speed
+        tta = d * jax.nn.sigmoid((d - sim.assist_radius) / eps) / sim.robot_speed
         called = (c_c >= 0) & active
         # after a call the robot drives to the object: that way counts as travelled
         travel = travel + jnp.where(called, d, 0.0)
@@ -466,6 +467,7 @@ class Inputs(NamedTuple):
     temps: Temperatures
     settings: AssistanceSettings
     base: Params  # the untuned planner parameters (f_update)
+    sim: SimParams  # the closed loop's dynamic settings (robot_speed, assist_radius)
     trajectories: Bool[Array, " T"]  # one entry per trajectory of the split (its length is static)
 
 
@@ -475,7 +477,10 @@ def inputs_of(
     temps: Temperatures = Temperatures(),
     settings: AssistanceSettings = AssistanceSettings(),
     base: Params = Params(),
+    sim: SimParams = SimParams(),
 ) -> Inputs:
+    """The inputs of an objective on the streams ``ss``: ``base`` and ``sim`` are the
+    protocol's planner parameters and closed-loop settings."""
     return Inputs(
         ss.data,
         ss.stream,
@@ -483,6 +488,7 @@ def inputs_of(
         temps.as_arrays(),
         settings.as_arrays(),
         base.as_arrays(),
+        sim.as_arrays(),
         jnp.ones((ss.num_trajectories,), bool),
     )
 
@@ -497,7 +503,7 @@ def objective(values: dict, inp: Inputs, *, kind: str, n_max: int) -> Objective:
     if kind == "prediction":
         return Objective(nll, nan, nan, nll, top1, top3)
     target = jnp.einsum("esp,epm->esm", plans.prob, inp.data.embed, precision=jax.lax.Precision.HIGHEST)
-    travel, tta = jax.vmap(lambda t, g, d, s: soft_robot(t, g, d, s, inp.settings))(
+    travel, tta = jax.vmap(lambda t, g, d, s: soft_robot(t, g, d, s, inp.settings, inp.sim, inp.base.f_update))(
         target, plans.go, inp.data, inp.stream
     )
     seg = inp.stream.traj.reshape(-1)

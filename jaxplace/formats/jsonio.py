@@ -17,9 +17,8 @@ from __future__ import annotations
 import json
 import math
 
-import numpy as np
-
 from jaxplace.base.errors import InputError, Where
+from jaxplace.base.settings import FLOAT32_MAX, SETTINGS, check
 from jaxplace.formats.files import read_bytes
 
 #: Largest JSON input file read (bytes).
@@ -29,7 +28,6 @@ MAX_DEPTH = 64
 #: Integers with more digits than this are read as ``inf`` (then rejected by their field's check).
 MAX_INT_DIGITS = 30
 #: Largest magnitude a float32 holds.
-FLOAT32_MAX = float(np.finfo(np.float32).max)
 
 
 def _int(text: str):
@@ -164,7 +162,23 @@ def number(
     return int(v) if integer else v
 
 
+
+def setting(key: str, x, where: Where):
+    """A value of the setting ``key`` (``base.settings.SETTINGS``) read from a JSON or
+    YAML document: a number of the setting's type within its range, or ``null`` for an
+    optional one (``where.error`` naming the field otherwise)."""
+    s = SETTINGS[key]
+    if x is None and s.optional:
+        return None
+    v = number(x, where, integer=s.type is int)
+    try:
+        check(key, v)
+    except ValueError as e:
+        raise where.error(str(e).partition(": ")[2]) from None
+    return int(v) if s.type is int else float(v)
+
 __all__ = [
+    "setting",
     "FLOAT32_MAX",
     "MAX_BYTES",
     "MAX_DEPTH",

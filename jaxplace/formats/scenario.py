@@ -17,8 +17,8 @@ A file holds one scenario object or ``{"scenarios": [...]}``. A parameters file
 tune``'s ``params.json``) sets what every scenario starts from; a scenario's own
 ``params`` win over it. Every bad input raises
 ``InputError`` naming the file, the scenario index and the field, before anything is
-computed. Each number has a range (``params.RANGES``; ``lookahead`` and
-``snap_radius`` at most the map's diagonal, ``n_max`` at most ``params.MAX_N_MAX``,
+computed. Each number has a range (``base.settings.SETTINGS``; ``lookahead`` and
+``snap_radius`` also at most the map's diagonal,
 ``theta`` within ``MAX_THETA``, ``speed`` at most ``MAX_SPEED``). A person or robot
 cell on a blocked cell is not an input error: it is snapped (SPEC 5) and may make
 the scenario invalid, which the planner reports with a reason (``evaluation.planning.plan_scenarios``).
@@ -32,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
+from jaxplace.base import settings as declared
 from jaxplace.base.errors import InputError, Where
 from jaxplace.core.interaction import (
     CLASS_INDEX,
@@ -41,9 +42,9 @@ from jaxplace.core.interaction import (
     default_help,
     uniform_interaction,
 )
-from jaxplace.core.params import FIELD_NAMES, MAX_N_MAX, N_MAX, PARAM_NAMES, RANGES, FieldConfig, Params
+from jaxplace.core.params import N_MAX, PARAM_NAMES, FieldConfig, Params
 from jaxplace.formats.environment import Environment, parse_cell, parse_class, parse_environment
-from jaxplace.formats.jsonio import as_dict, check_keys, describe, number, read_json, require
+from jaxplace.formats.jsonio import as_dict, check_keys, describe, number, read_json, require, setting
 
 #: Keys a scenario adds to the environment format.
 SCENARIO_KEYS = ("human", "robot", "interaction_model", "help", "params")
@@ -53,10 +54,8 @@ MODEL_KEYS = ("classes", "matrix")
 ROW_SUM_ATOL = 1e-4  # as interaction.check_interaction
 
 #: Keys of a scenario's ``params`` (and of a parameters file).
-PARAMS_KEYS = PARAM_NAMES + FIELD_NAMES + ("n_max",)
+PARAMS_KEYS = declared.PARAMS_KEYS
 
-#: Allowed range of each override: (lower bound, lower bound inclusive, upper bound).
-PARAM_BOUNDS: dict[str, tuple[float, bool, float | None]] = {k: (lo, not op, hi) for k, (lo, op, hi) in RANGES.items()}
 #: Largest ``|theta|`` accepted (rad): float32 still resolves a milliradian there.
 MAX_THETA = 1e4
 #: Fastest person accepted (m/s).
@@ -157,11 +156,7 @@ def parse_params(obj, where: Where, base: dict | None = None) -> tuple[Params, F
 
 
 def _param_value(key: str, value, where: Where):
-    if key == "n_max":
-        return number(value, where, integer=True, low=1, high=MAX_N_MAX)
-    if key == "eps_d" and value is None:
-        return None
-    return _bounded(value, where, *PARAM_BOUNDS[key])
+    return setting(key, value, where)
 
 
 def params_from(values: dict) -> tuple[Params, FieldConfig, int]:

@@ -6,7 +6,7 @@ steps ``chunk // E`` trajectories of every environment at once per compiled call
 dropped), so one compilation serves the whole run; with several devices, each call's
 trajectories are sharded over them (``jaxplace.base.devices``); ``simulate_trace`` runs one
 trajectory with its full record. Both take the settings as a ``settings.Protocol``
-and fit the motion loops' static bounds to the data (``settings.loop_bounds``).
+and fit the motion loops' static bounds to the data (``settings.fit_bounds``).
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from jaxplace.sim import policies as policies_mod
 from jaxplace.sim.dynamics import KINEMATIC, Dynamics
 from jaxplace.sim.loop import Result, Trace, simulate_batch, simulate_worlds
 from jaxplace.sim.person import TrajectoryArrays
-from jaxplace.sim.settings import Protocol, SimStatic, loop_bounds
+from jaxplace.sim.settings import Protocol, SimStatic, fit_bounds
 from jaxplace.sim.world import World, env_world
 
 
@@ -94,14 +94,13 @@ def fitted_static(protocol: Protocol, world: World, trajectories) -> SimStatic:
             f"{1.0 / (static.steps_per_update * static.dt):g} Hz (use settings.protocol)"
         )
     speed = np.asarray(trajectories.speed)
-    bounds = loop_bounds(
-        static.dt,
-        float(speed.max()) if speed.size else 0.0,
-        float(np.max(np.asarray(protocol.sim.robot_speed))),
-        float(np.max(np.asarray(protocol.sim.follow_distance))),
-        float(np.min(np.asarray(world.resolution))),
+    return fit_bounds(
+        static,
+        person_speed=float(speed.max()) if speed.size else 0.0,
+        robot_speed=protocol.sim.robot_speed,
+        follow_distance=protocol.sim.follow_distance,
+        resolution=float(np.min(np.asarray(world.resolution))),
     )
-    return static._replace(**bounds)
 
 
 def _check_short(result: Result) -> None:

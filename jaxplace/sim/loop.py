@@ -224,9 +224,7 @@ def simulate_one(
             person_pos=edge_position(person.edge),
             robot_pos=jnp.zeros((2,), jnp.float32),
             oracle_object=next_help_object(person, traj, world),
-            robot_speed=sim.robot_speed,
-            follow_distance=sim.follow_distance,
-            q_beta=sim.q_beta,
+            sim=sim,
             time=t,
         )
         cells = jax.vmap(lambda s: dynamics.cell(s, world))(robots.state)
@@ -237,7 +235,7 @@ def simulate_one(
             person, robots, short = c
             t0 = (u * spu + i).astype(jnp.float32) * jnp.float32(dt)
             active = person.phase != DONE
-            person, ev = person_step(person, traj, world, t0, dt, static.person_moves)
+            person, ev = person_step(person, traj, world, t0, static)
             obj = traj.objects[_clip(ev.arrived_leg, length)]
             call = active & ev.arrived & (ev.arrived_leg >= 1) & world.obj_help[_clip(obj, k)]
             ppos = edge_position(person.edge)
@@ -303,7 +301,7 @@ def _person_observations(sim, world, traj, *, static):
 
         def inner(p, i):
             t0 = (u * spu + i).astype(jnp.float32) * jnp.float32(dt)
-            return person_step(p, traj, world, t0, dt, static.person_moves)[0], None
+            return person_step(p, traj, world, t0, static)[0], None
 
         person, _ = jax.lax.scan(inner, person, jnp.arange(spu))
         return person, (obs, active)

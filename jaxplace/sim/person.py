@@ -22,12 +22,10 @@ from jaxtyping import Array, Bool, Float, Int, UInt32
 from jaxplace.core.planner import Observation
 from jaxplace.sim.bounded import bounded_while
 from jaxplace.sim.motion import EdgeState, advance, heading, nearest_cell, rest_at
+from jaxplace.sim.settings import SimStatic
 from jaxplace.sim.world import EnvWorld
 
 _T_EPS = 1e-6  # s
-#: Events within one step: a dwell ends, a waypoint and an object are reached, a dwell
-#: starts (a dwell lasts at least ``dt``, so a second one cannot end in the step).
-EVENTS_PER_STEP = 4
 
 DWELL, TO_WAYPOINT, TO_OBJECT, DONE = 0, 1, 2, 3
 
@@ -81,11 +79,13 @@ def walking(p: PersonState) -> Bool[Array, ""]:
 
 
 def person_step(
-    p: PersonState, traj: TrajectoryArrays, world: EnvWorld, t0: Float[Array, ""], dt: float, max_moves: int
+    p: PersonState, traj: TrajectoryArrays, world: EnvWorld, t0: Float[Array, ""], static: SimStatic
 ) -> tuple[PersonState, PersonEvents]:
-    """Advance the person ``dt`` seconds from time ``t0``, resolving every event
-    (end of a dwell, arrival at a waypoint or object) at its exact time.
-    ``max_moves`` (static): ``motion.advance``'s bound per event."""
+    """Advance the person one step ``static.dt`` from time ``t0``, resolving every
+    event (end of a dwell, arrival at a waypoint or object) at its exact time, at
+    most ``static.person_events`` of them with ``static.person_moves`` iterations of
+    ``motion.advance`` each."""
+    dt, max_moves = static.dt, static.person_moves
     length = traj.objects.shape[0]
     k = world.obj_cell.shape[0]
     n_wp = world.wp_cell.shape[0]
@@ -148,7 +148,7 @@ def person_step(
         return (tau > _T_EPS) & (p.phase != DONE)
 
     ev0 = PersonEvents(jnp.array(False), jnp.zeros((), jnp.int32), jnp.array(False), jnp.array(False))
-    (p, _, ev), short = bounded_while(cond, body, (p, jnp.asarray(dt, jnp.float32), ev0), EVENTS_PER_STEP)
+    (p, _, ev), short = bounded_while(cond, body, (p, jnp.asarray(dt, jnp.float32), ev0), static.person_events)
     return p, ev._replace(short=ev.short | short)
 
 
@@ -186,7 +186,6 @@ def next_help_object(p: PersonState, traj: TrajectoryArrays, world: EnvWorld) ->
 __all__ = [
     "DONE",
     "DWELL",
-    "EVENTS_PER_STEP",
     "TO_OBJECT",
     "TO_WAYPOINT",
     "PersonEvents",

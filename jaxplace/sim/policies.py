@@ -43,6 +43,7 @@ from jaxplace.core.params import Params
 from jaxplace.core.planner import Observation, Plan
 from jaxplace.sim import qlearning
 from jaxplace.sim.bounded import bounded_while
+from jaxplace.sim.settings import SimParams
 from jaxplace.sim.world import EnvWorld, cell_dist, step_towards
 
 
@@ -53,9 +54,7 @@ class PolicyInfo(NamedTuple):
     person_pos: Float[Array, "2"]  # continuous position, cells
     robot_pos: Float[Array, "2"]  # continuous position, cells
     oracle_object: Int[Array, ""]  # ground truth: the person's next object with h = 1; -1 none
-    robot_speed: Float[Array, ""]  # m/s
-    follow_distance: Float[Array, ""]  # m
-    q_beta: Float[Array, ""]  # rationality of the Q-learning goal posterior
+    sim: SimParams  # the closed loop's dynamic settings (follow_distance, q_beta, ...)
     time: Float[Array, ""]  # s since the start of the trajectory
 
 
@@ -114,7 +113,7 @@ def qlearning_policy(params, obs, state, world, info, static):
         world.q_values,
         jnp.where(have_prev, state.prev_cell, obs.cell),
         obs.cell,
-        info.q_beta,
+        info.sim.q_beta,
         goal_cells=world.obj_cell,
         log_prior=world.q_log_prior,
     )
@@ -151,8 +150,8 @@ def follower_policy(params, obs, state, world, info, static):
     """Tee et al. [3]: no prediction; keep ``follow_distance`` behind the person along
     the path (stand still while within it)."""
     d = cell_dist(world, obs.robot_cell, obs.cell)
-    far = d > info.follow_distance
-    target = follow_cell(world, obs.cell, obs.robot_cell, info.follow_distance, static.follow_steps)
+    far = d > info.sim.follow_distance
+    target = follow_cell(world, obs.cell, obs.robot_cell, info.sim.follow_distance, static.follow_steps)
     return Decision(jnp.where(far, target, obs.robot_cell), far), state
 
 

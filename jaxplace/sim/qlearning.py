@@ -47,12 +47,13 @@ from scipy import ndimage
 
 from jaxplace.base.grid import STEP_CELLS, neighbour_values
 from jaxplace.base.padding import pad_grid
+from jaxplace.base.settings import SETTINGS
 from jaxplace.formats.environment import Environment
 from jaxplace.sim.settings import Sampling
 
 KAPPA = 1.0  # extra cost factor of cells nobody walked
 SMOOTH = 1.0  # cells, Gaussian smoothing of the visit counts
-BETA = 2.0  # 1/m, rationality of the Boltzmann person model
+BETA = SETTINGS["q_beta"].default  # 1/m, rationality of the Boltzmann person model (the setting q_beta)
 FLOOR = -10.0  # log-probability floor (relative to the most likely goal)
 
 

@@ -41,6 +41,7 @@ from jaxplace.core import geodesic
 from jaxplace.core.interaction import NUM_CLASSES, default_help
 from jaxplace.core.params import FieldConfig
 from jaxplace.core.planner import Fields, Scene, make_scene, prepare, static_sizes
+from jaxplace.core.utility import inverse_distance
 from jaxplace.formats.environment import Environment, padded_arrays, waypoints_of
 
 #: Sources per distance-transform call when filling the all-pairs table.
@@ -329,6 +330,13 @@ def build_world(
     return world, info
 
 
+def with_eps_d(world: World, eps_d) -> World:
+    """``world`` with the utility's inverse distances for ``eps_d`` (what ``build_world``
+    with ``FieldConfig(eps_d=eps_d)`` computes), its distance fields reused."""
+    inv = jax.vmap(inverse_distance, in_axes=(0, None))(world.fields.dist, jnp.asarray(eps_d, jnp.float32))
+    return world._replace(fields=world.fields._replace(inv_dist=inv))
+
+
 def with_goal_values(world: World, values: list[np.ndarray], log_prior: list[np.ndarray]) -> World:
     """The world with the Q-learning baseline's learned goal values ``[K_e, H_e, W_e]``
     and log goal priors ``[K_e]`` per environment (``-inf`` padding)."""
@@ -343,6 +351,7 @@ def with_goal_values(world: World, values: list[np.ndarray], log_prior: list[np.
 
 
 __all__ = [
+    "with_eps_d",
     "EnvWorld",
     "HostTables",
     "World",

@@ -17,16 +17,16 @@ batched, resumable.
 Grid and ``set`` keys are those of ``sim.settings.SETTINGS``. Relative paths in
 ``envs`` are read from the config file's folder.
 
-**How it runs.** Each key has a kind (``kind``): *dynamic* keys (the leaves of the
-planner's ``Params`` and of ``SimParams``) are vmapped over inside one compiled closed
-loop (``simulate_grid``: ``loop.simulate_worlds`` under ``jax.vmap`` over the settings,
-the trajectories shared by every combination); *static* keys (``SimStatic``, and
-``f_update`` which sets the loop's steps per update), *fields* keys (baked into the
-world's fields) and *sampling* keys (which change the sampled trajectories) are
-grouped outside: one group per combination of their values, each with its own
+**How it runs.** Each key has its declared kind (``base.settings``, ``kind``):
+*dynamic* keys (the leaves of the planner's ``Params`` and of ``SimParams``) are
+vmapped over inside one compiled closed loop (``simulate_grid``:
+``loop.simulate_worlds`` under ``jax.vmap`` over the settings, the trajectories shared
+by every combination); *static* keys (``SimStatic``, and ``f_update`` which sets the
+loop's steps per update), *fields* keys (baked into the world's fields) and *host*
+keys (the sampling, which changes the sampled trajectories) are grouped outside: one group per combination of their values, each with its own
 ``pipeline.setup`` (environments, training, world, trajectories) and one compiled
 program, whose motion loops are sized for the largest speeds of the group
-(``driver.fitted_static``). A compiled call steps at most ``chunk`` (combination,
+(``driver.fitted_static``, ``settings.fit_bounds``). A compiled call steps at most ``chunk`` (combination,
 trajectory) pairs; the layout of a group's calls depends only on the config and
 ``chunk``, so a resumed sweep computes exactly what an uninterrupted one does.
 

@@ -13,14 +13,13 @@ from pathlib import Path
 from typing import NamedTuple
 
 from jaxplace.base.errors import InputError, Where
-from jaxplace.core.params import FieldConfig, Params
 from jaxplace.evaluation import inputs
 from jaxplace.evaluation.pipeline import DEFAULT_TRAJECTORIES, INTERACTIONS
 from jaxplace.formats import jsonio
 from jaxplace.formats.files import read_text
 from jaxplace.sim import settings as settings_mod
 from jaxplace.sim.metrics import METRICS
-from jaxplace.sim.settings import SETTINGS, SimParams
+from jaxplace.sim.settings import SETTINGS
 
 #: Keys of a sweep config.
 CONFIG_KEYS = ("grid", "set", "trajectories", "seed", "envs", "approaches", "dynamics", "interaction")
@@ -42,17 +41,10 @@ FORMAT = 1  # version of the folder's layout (in the fingerprint)
 
 
 def kind(key: str) -> str:
-    """How a setting is swept: ``"dynamic"`` (vmapped inside one program), or
-    ``"static"``, ``"fields"``, ``"sampling"`` (grouped outside, module doc). A key of
-    a group this module does not know is grouped outside too."""
-    if key in SimParams._fields or (key in Params._fields and key != "f_update"):
-        return "dynamic"
-    if key == "f_update":
-        return "static"  # it sets the loop's static steps per update
-    if key in FieldConfig._fields:
-        return "fields"
-    group = SETTINGS[key].group
-    return group if group in ("static", "sampling") else "static"
+    """How a setting is swept: its declared kind (``base.settings``). ``"dynamic"``
+    keys are vmapped inside one program; ``"static"``, ``"fields"`` and ``"host"``
+    keys are grouped outside (module doc of ``evaluation.sweep``)."""
+    return SETTINGS[key].kind
 
 
 class Config(NamedTuple):
@@ -122,16 +114,8 @@ def read_config(path) -> object:
 
 
 def _value(key: str, x, where: Where):
-    """One value of setting ``key``: of its kind and within its range."""
-    if key == "eps_d" and x is None:
-        return None
-    s = SETTINGS[key]
-    v = jsonio.number(x, where, integer=s.kind is int)
-    try:
-        settings_mod.check_value(key, v)
-    except ValueError as e:
-        raise where.error(str(e).partition(": ")[2]) from None
-    return int(v) if s.kind is int else float(v)
+    """One value of setting ``key``: of its type and within its range."""
+    return jsonio.setting(key, x, where)
 
 
 def _grid(obj, where: Where) -> dict:

@@ -102,7 +102,7 @@ def read_results(out, cfg: Config | None = None) -> Table:
     def parse(key, text):
         if text == "":
             return None
-        return int(text) if key in SETTINGS and SETTINGS[key].kind is int else float(text)
+        return int(text) if key in SETTINGS and SETTINGS[key].type is int else float(text)
 
     values = {k: [parse(k, c[j]) for c in combos] for j, k in enumerate(keys)}
     return Table(keys, tuple(approaches), values, mean, std, count, n)

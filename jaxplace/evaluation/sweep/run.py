@@ -27,6 +27,7 @@ from jaxplace.sim import settings as settings_mod
 from jaxplace.sim.driver import check_trajectories, fitted_static, trajectory_arrays, trajectory_keys, with_host_metrics
 from jaxplace.sim.loop import simulate_worlds
 from jaxplace.sim.metrics import METRICS
+from jaxplace.sim.settings import without_bounds
 
 #: (combination, trajectory) pairs per compiled call by default.
 DEFAULT_CHUNK = 512
@@ -73,12 +74,6 @@ def layout(n_combinations: int, group_sizes: Sequence[int], chunk: int) -> Layou
     return Layout(1, math.ceil(largest / calls), calls)
 
 
-def _unfitted(static):
-    """``static`` without the motion loops' bounds (which ``driver.fitted_static`` sets)."""
-    bounds = settings_mod.loop_bounds(static.dt, 1.0, 1.0, 1.0, 1.0)
-    return static._replace(**{k: 0 for k in bounds})
-
-
 def run_group(
     protocols: Sequence,
     world,
@@ -100,7 +95,7 @@ def run_group(
     (default all; ``jaxplace.base.devices``): the results do not depend on it."""
     base = protocols[0]
     for p in protocols:  # the motion loops' bounds are refitted to the whole group below
-        if _unfitted(p.static) != _unfitted(base.static) or p.fields != base.fields or p.sampling != base.sampling:
+        if without_bounds(p.static) != without_bounds(base.static) or p.fields != base.fields or p.sampling != base.sampling:
             raise ValueError("run_group: the protocols of a group may differ only in dynamic settings")
     params = stack([p.planner.as_arrays() for p in protocols])
     sim = stack([p.sim.as_arrays() for p in protocols])

@@ -150,7 +150,7 @@ def streams(config: TuneConfig, data: TuneData, say: Callable[[str], None]) -> T
         )
         for sp in (data.train, data.validation)
     }
-    inp = {k: inputs_of(v, su.model, config.temps, config.surrogate, su.protocol.planner) for k, v in ss.items()}
+    inp = {k: inputs_of(v, su.model, config.temps, config.surrogate, su.protocol.planner, su.protocol.sim) for k, v in ss.items()}
     if mesh.size > 1:  # data parallel: each device plans its lanes, the mean over lanes is reduced across them
         inp = {
             k: v._replace(data=devices.shard(v.data, mesh), stream=devices.shard(v.stream, mesh))

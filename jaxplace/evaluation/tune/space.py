@@ -11,31 +11,21 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array
 
+from jaxplace.base import settings as declared
+from jaxplace.base.settings import SETTINGS
 from jaxplace.core.params import Params
-from jaxplace.core.utility import inverse_distance
 from jaxplace.sim.settings import Protocol
-from jaxplace.sim.world import World
+from jaxplace.sim.world import with_eps_d as world_with_eps_d
 
 #: The tuned parameters, by the key of a scenario file's ``params``, and how each is
-#: kept in its range: "exp" (> 0), "softplus" (>= 0), "angle" ((0, pi)).
-TUNED: dict[str, str] = {
-    "alpha_a": "softplus",
-    "alpha_t": "softplus",
-    "eps_a": "exp",
-    "eps_t": "exp",
-    "away_angle": "angle",
-    "min_speed": "exp",
-    "sig_k": "softplus",
-    "eps_d": "exp",
-}
+#: kept in its range: "exp" (> 0), "softplus" (>= 0), "angle" ((0, pi)); declared in
+#: ``base.settings`` (a setting's ``tuned``).
+TUNED: dict[str, str] = declared.TUNED
 
 
 def default_values(resolution: float = 0.25) -> dict[str, float]:
     """SPEC's values of the tuned parameters (``eps_d``: one cell)."""
-    p = Params()
-    out = {k: float(getattr(p, k)) for k in TUNED if k != "eps_d"}
-    out["eps_d"] = float(resolution)
-    return {k: out[k] for k in TUNED}
+    return {k: float(resolution) if SETTINGS[k].default is None else float(SETTINGS[k].default) for k in TUNED}
 
 
 def _softplus_inv(x: float) -> float:
@@ -76,17 +66,9 @@ def host_values(values: dict) -> dict[str, float]:
     return {k: float(np.asarray(values[k])) for k in TUNED}
 
 
-#: The box random search draws from (``random_values``): (low, high, "lin" or "log").
-RANDOM_BOX: dict[str, tuple[float, float, str]] = {
-    "alpha_a": (0.0, 3.0, "lin"),
-    "alpha_t": (0.0, 3.0, "lin"),
-    "eps_a": (0.01, 1.0, "log"),
-    "eps_t": (0.01, 2.0, "log"),
-    "away_angle": (0.3, 3.1, "lin"),
-    "min_speed": (0.05, 1.0, "log"),
-    "sig_k": (0.0, 3.0, "lin"),
-    "eps_d": (0.1, 20.0, "log"),
-}
+#: The box random search draws from (``random_values``): (low, high, "lin" or "log"),
+#: declared in ``base.settings`` (a setting's ``tuned.box``).
+RANDOM_BOX: dict[str, tuple[float, float, str]] = {k: SETTINGS[k].tuned.box for k in TUNED}
 
 
 def random_values(rng: np.random.Generator) -> dict[str, float]:
@@ -97,13 +79,6 @@ def random_values(rng: np.random.Generator) -> dict[str, float]:
             float(rng.uniform(lo, hi)) if how == "lin" else float(math.exp(rng.uniform(math.log(lo), math.log(hi))))
         )
     return out
-
-
-def world_with_eps_d(world: World, eps_d) -> World:
-    """``world`` with the utility's inverse distances for ``eps_d`` (as ``build_world``
-    with ``FieldConfig(eps_d=eps_d)`` computes them)."""
-    inv = jax.vmap(inverse_distance, in_axes=(0, None))(world.fields.dist, jnp.asarray(eps_d, jnp.float32))
-    return world._replace(fields=world.fields._replace(inv_dist=inv))
 
 
 def protocol_with(protocol: Protocol, values: dict) -> Protocol:
