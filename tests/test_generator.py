@@ -169,9 +169,10 @@ def test_waypoints(homes):
         assert np.array_equal(load_environment(DATA / f"home_{i}.json").waypoints, wp)
 
 
-def test_cli_writes_loadable_files(tmp_path):
-    assert gen.main(["--out", str(tmp_path), "--seed", "3"]) == 0
+def test_write_homes_writes_loadable_files(tmp_path):
+    written = gen.write_homes(tmp_path, seed=3)
     files = sorted(tmp_path.glob("home_*.json"))
+    assert sorted(written) == files
     assert [f.name for f in files] == [f"home_{i}.json" for i in range(8)]
     envs = [load_environment(f) for f in files]
     assert sum(e.num_objects for e in envs) == 110

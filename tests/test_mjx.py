@@ -393,7 +393,7 @@ def test_grad_through_mjx_steps_is_finite_and_equals_finite_differences(world, m
 
 def test_importing_jaxplace_does_not_import_mujoco():
     script = (
-        "import sys, jaxplace, jaxplace.sim, jaxplace.evaluation.pipeline, jaxplace.evaluation.cli\n"
+        "import sys, jaxplace, jaxplace.sim, jaxplace.evaluation.pipeline, jaxplace.cli.evaluate\n"
         "from jaxplace.sim.dynamics import BACKENDS\n"
         "assert 'mjx' in BACKENDS and list(BACKENDS) == ['kinematic', 'mjx'], list(BACKENDS)\n"
         "assert not any(m.startswith('mujoco') for m in sys.modules)\n"
