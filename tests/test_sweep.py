@@ -138,7 +138,7 @@ def test_outputs(swept):
     assert all(r["n"] == "4" for r in rows)
     record = json.loads((out / "results.json").read_text())
     assert record["seed"] == 3 and record["config"]["trajectories"] == 4
-    assert record["kinds"] == dict(zip(keys, ["dynamic", "dynamic", "dynamic", "sampling"]))
+    assert record["kinds"] == dict(zip(keys, ["dynamic", "dynamic", "dynamic", "host"]))
     assert len(record["combinations"]) == N_COMB and len(record["results"]) == len(rows)
     for c in record["combinations"]:
         assert set(c["settings"]) == set(SETTINGS) and c["settings"]["max_time"] == 60.0
@@ -287,7 +287,7 @@ def test_every_setting_has_a_kind():
 
     for key in SETTINGS:
         k = sweep.kind(key)
-        assert k in ("dynamic", "static", "fields", "sampling")
+        assert k in ("dynamic", "static", "fields", "host")
         if k == "dynamic":  # a leaf of the pytrees the grid is vmapped over
             assert key in SimParams._fields or key in Params._fields
     assert sweep.kind("f_update") == "static" and sweep.kind("n_max") == "static"
