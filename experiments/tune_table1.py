@@ -8,7 +8,7 @@ and per trajectory, with paired t-tests.
         --envs mitlab1 --trajectories real --out experiments/results/tune_real_per_week
 
 Default: the 8 built-in homes, 540 trajectories, seed 0 (the trajectories of the
-README's Table I).
+Table I of docs/table1.md).
 """
 
 from __future__ import annotations

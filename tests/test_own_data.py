@@ -1,12 +1,12 @@
 """A user's own data: trajectory files (JSON and CSV) replayed, training files, a
 given interaction model, per-object help flags, converted activity logs, the MIT
-PlaceLab replay through the same path, and bad input.
+activity data's replay through the same path, and bad input.
 
 The closed-loop runs use the two small environments of ``test_sim`` (here with object
 names) with the static settings of ``test_evaluate`` (``--set max_time=60 --chunk
 4``, 2 trajectories per environment and call), so the simulator compiled there is
 reused; ``speed_std=0`` makes every walking speed 1 m/s, so that the person's motion
-in the corridor is known exactly. The worked example of README "Your own data"
+in the corridor is known exactly. The worked example of docs/own-data.md
 (``examples/own_home``) compiles once more.
 """
 
@@ -312,7 +312,7 @@ def test_recorded_dwells_clip_only_when_asked():
         protocol({"record_dwell_min": 10, "record_dwell_max": 5})
 
 
-# --------------------------------------------------------------------------- MIT PlaceLab through the general path
+# --------------------------------------------------------------------------- the MIT activity data through the general path
 
 
 def test_mit_replay_is_the_general_path_and_unchanged():
@@ -409,7 +409,7 @@ def test_segments_and_merges():
 
 
 def test_worked_example_from_a_log_to_a_table(tmp_path, capsys):
-    """README "Your own data": convert the example log, split at a day, evaluate."""
+    """docs/own-data.md's worked example: convert the example log, split at a day, evaluate."""
     traj = tmp_path / "home.json"
     assert jaxplace_main(["convert-log", str(EXAMPLES / "log.csv"), "--env", str(EXAMPLES / "home.json"),
                           "--out", str(traj), "--split-at", "2024-03-07T00:00:00"]) == 0  # fmt: skip

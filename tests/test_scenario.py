@@ -1,4 +1,4 @@
-"""Scenario files and batched planning (jaxplace.scenario).
+"""Scenario files and batched planning (jaxplace.formats.scenario, jaxplace.evaluation.planning).
 
 One scenario file holding every case below (maps of different sizes, resolutions,
 object counts, ``n_max`` and field settings, map files, invalid cases) is planned in

@@ -5,9 +5,15 @@
   training data, interaction model and settings in; metrics and a record out);
 * ``report``: summaries with paired t-tests, Table I as Markdown, CSV and JSON;
 * ``stats``: the paired t-test;
-* ``cli``: ``jaxplace evaluate``;
-* ``sweep``: ``jaxplace sweep``, the evaluation over a grid of settings (vmapped over
-  the dynamic ones), resumable.
+* ``spread``: the sharpness of ``bel^n`` along the closed loop (the paper's Fig. 2);
+* ``processes``: one evaluation shared by several processes (a multi-host run);
+* ``sweep``: the evaluation over a grid of settings (vmapped over the dynamic ones),
+  resumable (``jaxplace sweep``);
+* ``surrogate`` and ``tune``: the differentiable objectives of tuning and the
+  pipeline that fits the planner's parameters (``jaxplace tune``);
+* ``planning``: scenarios planned in batches (``jaxplace plan``).
+
+The commands themselves (argument parsing, output) are in ``jaxplace.cli``.
 """
 
 from jaxplace.evaluation.pipeline import DEFAULT_TRAJECTORIES, Evaluation, evaluate

@@ -1,7 +1,7 @@
 """Environment files: a map, its resolution and its objects, and the arrays the
 planner takes.
 
-File format (JSON; every key is described in README's "Your own data")::
+File format (JSON; every key is described in docs/own-data.md)::
 
     {
       "name": "apartment",               # optional (default: the file's stem)

@@ -1,11 +1,11 @@
 """Recorded trajectories: the objects a person used, in order, and how long at each.
 
 The one type every source of recorded data is converted to (a user's trajectory
-file, a converted activity log, the MIT PlaceLab replay): ``sim.sampling.replay``
+file, a converted activity log, the replay of the MIT activity data): ``sim.sampling.replay``
 turns them into simulated trajectories, ``class_sequences`` into the training
 sequences of the interaction model and the Q-learning baseline.
 
-Trajectory files (JSON; README "Your own data")::
+Trajectory files (JSON; docs/own-data.md)::
 
     {"trajectories": [
         {"environment": "my_home",              # optional when there is one environment
@@ -299,7 +299,7 @@ def to_csv(recorded: Sequence[Recorded], envs: Sequence) -> str:
 def class_sequences(recorded: Sequence[Recorded], envs: Sequence) -> list[list[str]]:
     """The training sequences of recorded trajectories: the classes of each one's
     objects in order, consecutive repeats of a class merged (``I`` counts changes of
-    class, as in the MIT PlaceLab sequences); a trajectory left with fewer than 2
+    class, as in the sequences of the MIT activity data); a trajectory left with fewer than 2
     classes teaches no transition and is left out."""
     out = []
     for r in recorded:

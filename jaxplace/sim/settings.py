@@ -128,7 +128,7 @@ class SimStatic(NamedTuple):
     steps_per_update: int = 5  # dt steps per planner update (1 / (f_update * dt))
     num_updates: int = 1200  # planner updates per trajectory (horizon / update period)
     n_max: int = N_MAX  # planner horizon
-    person_moves: int = 4  # iterations of motion.advance per person event (see _loop_bounds)
+    person_moves: int = 4  # iterations of motion.advance per person event (see loop_bounds)
     robot_moves: int = 4  # iterations of motion.advance per robot step
     follow_steps: int = 6  # iterations of the Follower's walk back along the path
     # --- the ``mjx`` dynamics backend (``sim.mjx_dynamics``); the kinematic backend ignores it
