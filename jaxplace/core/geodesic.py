@@ -80,8 +80,8 @@ class Relaxation(NamedTuple):
     ``auto_min_fields`` fields on grids up to ``auto_max_side`` cells a side, xla
     elsewhere (every call on a CPU, and one map at a time on a GPU, where a few
     raster programs leave most of the GPU idle).
-    ``band``: moves along the line itself per line update (cells each way; 1 is
-    fastest on CPUs and GPUs at 64x64).
+    ``band``: moves along the line itself per line update (cells each way; the
+    default is the fastest measured, BENCHMARKS.md, section 1).
     ``column_pass``: ``"native"`` (strided in-place column updates), ``"transpose"``
     (transpose, run as a row pass, transpose back) or ``"auto"``: native on the CPU,
     transpose on GPUs, where strided columns coalesce badly.
@@ -248,9 +248,9 @@ def _relax(
     fixed point on ``free`` with move costs ``ortho``/``diag``. Returns it and the rounds.
 
     Under ``vmap`` (see ``_batched_relax``): states over one shared map join the
-    source axis; over many maps, the CPU runs the maps one after another (1.5-4x the
-    maps/s of a vectorised batch, which outgrows the caches and runs every map for as
-    many rounds as the slowest) and accelerators vectorise them."""
+    source axis; over many maps, the CPU runs the maps one after another (faster than
+    a vectorised batch, which outgrows the caches and runs every map for as many
+    rounds as the slowest; BENCHMARKS.md, section 1) and accelerators vectorise them."""
     if max_rounds is None:
         max_rounds = free.shape[-2] * free.shape[-1]  # Bellman-Ford bound; never reached in practice
     return _batched_relax(diag, ortho, max_rounds, how)(free, state)

@@ -75,9 +75,8 @@ SCHEDULES = {
 
 class RasterConfig(NamedTuple):
     """The kernel's settings (static, hashable): the sweep cycle (a key of
-    ``SCHEDULES``), fields per program (lanes) and warps per program. Measured on an
-    H100 (BENCHMARKS.md): 32 fields on 1 warp beat 16, 64 and 128, and rows+columns
-    sweeps beat row sweeps alone."""
+    ``SCHEDULES``), fields per program (lanes) and warps per program. The defaults
+    are the fastest measured on an H100 (BENCHMARKS.md, section 1)."""
 
     schedule: str = "rows+cols"
     block: int = 32

@@ -139,9 +139,8 @@ def field_bytes(h: int, w: int, k: int) -> int:
 
 #: Peak memory of preparing one scene, and of planning one scenario, in units of its
 #: ``field_bytes`` (the distance transform's state and the heading walk's carry; the
-#: gathered fields and the utility map). Measured: a 1024 x 1024 map with 64 objects
-#: (0.76 GiB of fields) peaks at 12.8 GiB on the CPU (``experiments/plan_large_map.py``),
-#: 16.8 times its fields.
+#: gathered fields and the utility map). Measured with ``experiments/plan_large_map.py``
+#: (BENCHMARKS.md, section 8).
 PREPARE_FACTOR, PLAN_FACTOR = 17, 2
 
 

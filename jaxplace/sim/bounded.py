@@ -11,11 +11,10 @@ a loop:
   iterations it needs, not for the bound. Off the CPU its first ``INLINE``
   iterations run inline before the ``while_loop`` (masked where the condition
   already failed): on a GPU each ``while_loop`` iteration waits for its predicate on
-  the host, and two inline iterations made the closed loop 1.23x faster on an H100
-  (three: 1.16x), while on a CPU they made it about 1.5x slower, since there the
-  masked iterations cost full work and a loop iteration little (BENCHMARKS section
-  3). The choice is made when the program is lowered for its platform
-  (``lax.platform_dependent``);
+  the host, so inline iterations save time there, while on a CPU they cost time,
+  since there the masked iterations cost full work and a loop iteration little
+  (measured in BENCHMARKS.md, section 3). The choice is made when the program is
+  lowered for its platform (``lax.platform_dependent``);
 * differentiated (``jax.jvp``, and so ``jax.grad``, which transposes the JVP), it is
   the fixed-length loop it equals, ``max_iterations`` iterations that apply the body
   only where the condition holds: a scan, which reverse mode can transpose (a
