@@ -65,7 +65,8 @@ def check(conv: floorplan.Conversion) -> float:
 def write_env(conv: floorplan.Conversion, data: Path) -> dict:
     obj = conv.env.to_json()
     obj["source"] = (
-        "MIT PlaceLab subject 1 (mitlab/subject1/floorplan.png), converted by jaxplace.floorplan with "
+        "MIT activity recognition data (Munguia Tapia, Intille and Larson, Pervasive 2004), subject 1 "
+        "(mitlab/subject1/floorplan.png), converted by jaxplace.formats.floorplan with "
         "jaxplace/envs/data/mitlab/{subject1_sensors_px.csv, class_map.csv, scale.json}; "
         "regenerate with experiments/mitlab_convert.py"
     )
@@ -85,7 +86,7 @@ def overlay_figure(conv: floorplan.Conversion, data: Path, out: Path) -> None:
 
     h, w = conv.env.shape
     title = (
-        f"mitlab1 over the subject 1 plan: {h}x{w} cells of {conv.env.resolution} m "
+        f"mitlab1 over the plan of subject 1 (MIT activity data): {h}x{w} cells of {conv.env.resolution} m "
         f"({conv.px_per_cell:g} px/cell), blocked cells red, objects squares (line to the sensor)"
     )
     fig = overlay(floorplan.read_image(data / "subject1" / "floorplan.png"), conv, title=title)
@@ -105,7 +106,7 @@ def heatmap_figure(out: Path) -> dict:
     real, gen = mitlab.interaction_model(), learn_interaction(training_sequences(0))
     fig, axes = plt.subplots(1, 3, figsize=(19, 6.5))
     for ax, m, title, cmap, vmin in (
-        (axes[0], real, "I learned from subject 1, week 1 (mitlab1)", "viridis", 0.0),
+        (axes[0], real, "I learned from the MIT activity data, subject 1, week 1 (mitlab1)", "viridis", 0.0),
         (axes[1], gen, "I learned from the generated routines (generated)", "viridis", 0.0),
         (axes[2], real - gen, "difference mitlab1 - generated", "RdBu_r", -1.0),
     ):

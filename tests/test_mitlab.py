@@ -1,4 +1,4 @@
-"""MIT PlaceLab subject 1: the shipped mitlab1 environment, the activities parser,
+"""The MIT activity data, subject 1: the shipped mitlab1 environment, the activities parser,
 the learned interaction models and the replayed trajectories."""
 
 from __future__ import annotations

@@ -1,7 +1,8 @@
-"""MIT PlaceLab subject 1: real object-use sequences.
+"""The MIT activity recognition data, subject 1: real object-use sequences.
 
-Data (E. Munguia Tapia, Pervasive 2004): ``activities_data.csv`` holds blocks of five
-lines per labelled activity instance::
+Data (E. Munguia Tapia, S. S. Intille, K. Larson, Pervasive 2004; recorded in two
+single-person apartments, not in the later MIT PlaceLab): ``activities_data.csv``
+holds blocks of five lines per labelled activity instance::
 
     LABEL,MM/DD/YYYY,START,END
     SENSOR_ID,...            # sensors used, in any order
@@ -241,7 +242,7 @@ def sensor_ids(env) -> list[str]:
     ids = env.metadata.get("sensor_ids")
     if not isinstance(ids, list) or len(ids) != env.num_objects:
         raise InputError(
-            "has no 'sensor_ids' per object (not a plan converted from the PlaceLab data)",
+            "has no 'sensor_ids' per object (not a plan converted from the MIT activity data)",
             file=f"environment {env.name!r}",
             field="sensor_ids",
         )
@@ -301,7 +302,7 @@ def uses(inst: Instance, sensor_to_object: dict[str, int]) -> Replay:
 #: The dwell clip of the replay, s: the simulation's sampled dwell range.
 DWELL_CLIP = (5.0, 60.0)
 #: How the files written here are named in error messages.
-TRAJECTORY_LABEL = "<MIT PlaceLab subject 1, week {week}>"
+TRAJECTORY_LABEL = "<the MIT activity data, subject 1, week {week}>"
 
 
 def _mitlab1(env):
@@ -339,7 +340,8 @@ def trajectory_file(
     return to_json(
         recorded,
         [env],
-        source=f"MIT PlaceLab subject 1 (E. Munguia Tapia, Pervasive 2004), week {week}, "
+        source=f"MIT activity recognition data (Munguia Tapia, Intille and Larson, Pervasive 2004), "
+        f"subject 1, week {week}, "
         f"uses of one cell merged, dwells {clip} (jaxplace.datasets.mitlab)",
     )
 
@@ -361,7 +363,8 @@ def training_file(env=None, week: int = 1, data=None) -> dict:
     return to_json(
         recorded,
         [env],
-        source=f"MIT PlaceLab subject 1 (E. Munguia Tapia, Pervasive 2004), week {week}, every sensor use "
+        source=f"MIT activity recognition data (Munguia Tapia, Intille and Larson, Pervasive 2004), "
+        f"subject 1, week {week}, every sensor use "
         "(jaxplace.datasets.mitlab)",
     )
 

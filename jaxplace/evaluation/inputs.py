@@ -9,8 +9,8 @@ before anything is compiled or simulated.
 FILE|NAME`` into what ``pipeline.setup`` takes (``Data``); any command that
 evaluates (``evaluate``, tuning) resolves its data through it:
 
-* ``--trajectories``: a count to sample; ``real``: MIT PlaceLab subject 1's second
-  week (``datasets.mitlab.trajectory_file``, dwells clipped to ``[dwell_min,
+* ``--trajectories``: a count to sample; ``real``: the MIT activity data, subject 1's
+  second week (``datasets.mitlab.trajectory_file``, dwells clipped to ``[dwell_min,
   dwell_max]``), read by the same parser as a user's file; or a trajectory file
   (``formats.trajectories``);
 * ``--train``: the sequences ``I`` and the Q-learning baseline learn from: a
@@ -290,7 +290,8 @@ def recordings(spec, envs: Sequence[Environment], protocol: Protocol) -> Recordi
             ) from None
         return Recordings(
             tuple(rec),
-            f"MIT PlaceLab subject 1, second week (datasets.mitlab.trajectory_file, dwells clipped to "
+            f"MIT activity recognition data (Munguia Tapia, Intille and Larson, Pervasive 2004), subject 1, "
+            f"second week (datasets.mitlab.trajectory_file, dwells clipped to "
             f"[dwell_min, dwell_max] = [{s.dwell_min:g}, {s.dwell_max:g}] s)",
             "mitlab1",
         )
@@ -341,7 +342,8 @@ def named_training(name: str, seed: int) -> Training:
     if name == "mitlab1":
         from jaxplace.datasets import mitlab
 
-        return Training(mitlab.training_sequences(), "MIT PlaceLab subject 1, first week (datasets.mitlab)", "mitlab1")
+        return Training(mitlab.training_sequences(), "MIT activity recognition data (Munguia Tapia, Intille and Larson, "
+                        "Pervasive 2004), subject 1, first week (datasets.mitlab)", "mitlab1")
     if name == "generated":
         from jaxplace.sim.routines import training_sequences
 

@@ -316,7 +316,7 @@ def evaluate(
     homes) or a list of ``Environment``s (or of ``(environment, label)`` pairs).
     ``trajectories``: how many to sample; recorded trajectories to replay (a list of
     ``formats.trajectories.Recorded`` on ``envs``, an ``inputs.Recordings``, or the
-    path of a trajectory file); or ``"real"``: MIT PlaceLab subject 1's second week
+    path of a trajectory file); or ``"real"``: the MIT activity data, subject 1's second week
     (on the environment named ``mitlab1``). ``training``: the class sequences ``I``
     and the Q-learning baseline learn from, a trajectory file (its objects' classes)
     or a name of ``INTERACTIONS`` (default ``"mitlab1"`` for ``"real"``, else

@@ -357,7 +357,7 @@ def load_config(path) -> Config:
             raise where.at("envs").error(what) from None
         raise
     if traj == "real" and len(envs) != 1:
-        raise where.at("trajectories").error("'real' replays MIT PlaceLab subject 1 on one environment: envs: mitlab1")
+        raise where.at("trajectories").error("'real' replays subject 1 of the MIT activity data on one environment: envs: mitlab1")
     resolution = min(e.resolution for e in envs)
     for combo in combinations(grid):
         try:

@@ -17,7 +17,7 @@ and checks every result with the exact closed loop (``exact_metrics``).
   clipping, early stopping on the validation objective.
 * **Splits** (``tune``): by environment (generated homes, or the given ones) for
   training and validation, and held-out homes (default: the 8 built-in ones) for the
-  exact Table I; for the real home (``--trajectories real``) MIT PlaceLab subject 1's
+  exact Table I; for the real home (``--trajectories real``, the MIT activity data) subject 1's
   first week, split by day into training and validation, and its second week for
   the exact Table I.
 * **Baseline** (``random_values``): the box random search draws from, at equal cost
@@ -421,7 +421,8 @@ def week_splits(su, seed: int) -> tuple[Split, Split]:
             raise InputError(f"the {name} split of the first week is empty", field="--trajectories")
         trajs = sampling.replay(recs, su.envs, seed, sp, su.protocol.max_time, tables=su.tables)
         desc = (
-            f"{len(recs)} recorded trajectories of MIT PlaceLab subject 1, first week, days {chosen[0]}..{chosen[-1]} "
+            f"{len(recs)} recorded trajectories of the MIT activity recognition data (Munguia Tapia, Intille and "
+            f"Larson, Pervasive 2004), subject 1, first week, days {chosen[0]}..{chosen[-1]} "
             f"(datasets.mitlab.recorded_trajectories(week=1)), replayed with seed {seed}"
         )
         out.append(Split(name, (su.envs[0].name,), (0,), trajs, desc))
