@@ -253,8 +253,8 @@ def outputs_missing(argv: list[str], cwd: Path) -> list[str]:
 
 # --------------------------------------------------------------------------- commands seen twice
 
-#: ``run_key`` -> the folder the command ran in (this session).
-RAN: dict[tuple, Path] = {}
+#: ``run_key`` -> the folder the command ran in and where it is shown (this session).
+RAN: dict[tuple, tuple[Path, str]] = {}
 
 
 def run_key(argv: list[str], cwd: Path) -> tuple:
@@ -356,8 +356,8 @@ def test_the_commands_of_a_page_run_as_written(page, tmp_path, capsys, monkeypat
         if key in RAN and c.output == "":
             # the same command on the same input files ran on an earlier page: its
             # outputs are copied, not computed again (README's tour repeats the guides)
-            copy_outputs(argv, RAN[key], tmp_path)
-            timings.append(f"   copy    {c.page}:{c.line}  jaxplace {shlex.join(argv)} (as in {RAN[key].name})")
+            copy_outputs(argv, RAN[key][0], tmp_path)
+            timings.append(f"   copied  {c.page}:{c.line}  jaxplace {shlex.join(argv)} (ran at {RAN[key][1]})")
         else:
             rc = main(argv)
             printed = capsys.readouterr()
@@ -368,5 +368,5 @@ def test_the_commands_of_a_page_run_as_written(page, tmp_path, capsys, monkeypat
         if c.output:
             said = " ".join((printed.out + printed.err).split())
             assert c.output in said, f"{c.page}:{c.line}: printed {said!r}, the page says {c.output!r}"
-        RAN.setdefault(key, tmp_path)
+        RAN.setdefault(key, (tmp_path, f"{c.page}:{c.line}"))
     print("", *timings, sep="\n")  # what each command cost (pytest -rP shows it)
