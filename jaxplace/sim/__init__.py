@@ -1,7 +1,8 @@
 """The closed-loop simulation of SPEC 10 and 11, one concept per module:
 
-* ``settings``: every setting by its kind (dynamic ``SimParams``, static
-  ``SimStatic``, host ``Sampling``; ``Protocol``, ``SETTINGS``, ``protocol``);
+* ``settings``: the closed loop's settings as pytrees, built from their one
+  declaration (``base.settings``): dynamic ``SimParams``, static ``SimStatic`` and
+  its loop bounds, host ``Sampling``; ``Protocol``, ``SETTINGS``, ``protocol``;
 * ``routines``: the ground-truth daily routine and the training sequences;
 * ``sampling``: test trajectories and training paths (host);
 * ``world``: environments padded into one batched ``World`` of cached tables;

@@ -17,7 +17,7 @@ and checks every result with the exact closed loop (``exact_metrics``).
   clipping, early stopping on the validation objective.
 * **Splits** (``tune``): by environment (generated homes, or the given ones) for
   training and validation, and held-out homes (default: the 8 built-in ones) for the
-  exact Table I; for the real home (``--trajectories real``) MIT PlaceLab subject 1's
+  exact Table I; for the real home (``--trajectories real``, the MIT activity data) subject 1's
   first week, split by day into training and validation, and its second week for
   the exact Table I.
 * **Baseline** (``random_values``): the box random search draws from, at equal cost

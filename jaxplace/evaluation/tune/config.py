@@ -158,7 +158,8 @@ def week_splits(su, seed: int) -> tuple[Split, Split]:
             raise InputError(f"the {name} split of the first week is empty", field="--trajectories")
         trajs = sampling.replay(recs, su.envs, seed, sp, su.protocol.max_time, tables=su.tables)
         desc = (
-            f"{len(recs)} recorded trajectories of MIT PlaceLab subject 1, first week, days {chosen[0]}..{chosen[-1]} "
+            f"{len(recs)} recorded trajectories of the MIT activity recognition data (Munguia Tapia, Intille and "
+            f"Larson, Pervasive 2004), subject 1, first week, days {chosen[0]}..{chosen[-1]} "
             f"(datasets.mitlab.recorded_trajectories(week=1)), replayed with seed {seed}"
         )
         out.append(Split(name, (su.envs[0].name,), (0,), trajs, desc))
