@@ -340,6 +340,17 @@ BAD_TUNE = {
 }
 
 
+@pytest.mark.parametrize("homes", [2, 3])
+def test_generated_homes_cover_every_class_for_any_count(homes):
+    """As few as 2 generated homes (the fewest tuning splits) still hold every class."""
+    from jaxplace.core.interaction import CLASSES
+
+    made = tune.generated_homes(0, homes)
+    assert len(made) == homes and len({e.name for e, _ in made}) == homes
+    classes = {CLASSES[int(c)] for e, _ in made for c in e.obj_class}
+    assert classes == set(CLASSES)
+
+
 @pytest.mark.parametrize("case", sorted(BAD_TUNE))
 def test_bad_tune_input_one_line_exit_2_nothing_written(case, tmp_path, capsys):
     flags, field = BAD_TUNE[case]

@@ -83,11 +83,14 @@ def generated_homes(seed: int, homes: int = GENERATED_HOMES) -> list:
     which are the generator's seed 0)."""
     from dataclasses import replace
 
-    from jaxplace.envs.generator import NUM_HOMES, TOTAL_OBJECTS, generate_homes
+    from jaxplace.envs.generator import CORE_CLASSES, NUM_HOMES, RARE_CLASSES, TOTAL_OBJECTS, generate_homes
 
     s = GENERATOR_SEED + int(seed)
     per = TOTAL_OBJECTS / NUM_HOMES
-    made = generate_homes(s, homes, max(int(round(per * homes)), 13 * homes))
+    # as many objects per home as the built-in ones have, and enough for every class
+    # to appear (each home has the core classes, the rare ones once over all homes)
+    least = homes * len(CORE_CLASSES) + len(RARE_CLASSES)
+    made = generate_homes(s, homes, max(int(round(per * homes)), 13 * homes, least))
     return [
         (replace(h, name=f"tune{s}_{i}"), f"<generated: envs.generator seed {s}, home {i}>") for i, h in enumerate(made)
     ]
