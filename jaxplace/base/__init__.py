@@ -2,6 +2,7 @@
 
 ``errors`` (input errors naming the file and field), ``grid`` (the grid topology and
 SPEC 2's step rule), ``padding`` (static shapes for inputs of different sizes),
-``devices`` (a batch axis sharded over devices and processes), ``entry`` (public
+``devices`` (a batch axis sharded over devices and processes), ``batching`` (the one
+batch runner: padded calls, run, sharded and scattered back), ``entry`` (public
 functions compiled when called plainly).
 """

@@ -4,7 +4,8 @@ processes of a multi-host run (``jax.distributed``).
 Every batched program of jaxplace (closed-loop trajectories, planned scenarios, sweep
 combinations, tuning batches) maps independent items along one leading axis, so
 sharding is data parallel: the batch is padded to a multiple of the device count (by
-repeating an item; the copies are dropped from the results), placed with a
+repeating an item; the copies are dropped from the results; ``batching`` lays the
+calls out and runs them), placed with a
 ``NamedSharding`` over a one-axis ``Mesh`` named ``"batch"``, and the same jitted
 program runs on every device on its shard; everything else is replicated. Results
 come back in input order and are the same as on one device (the items are
