@@ -5,8 +5,11 @@ The fields of each distinct map, resolution, object cells and field settings are
 computed once (scenarios that share a map share them); scenarios are planned in
 chunks whose memory stays under ``CHUNK_BYTES`` and a quarter of the device's free
 memory (``formats.memory.device_free_bytes``), and a map whose fields alone do not
-fit that memory is refused before anything is computed. With a mesh, every batch is
-padded to a multiple of its device count and sharded along the batch axis.
+fit that memory is refused before anything is computed. The calls are laid out and
+run by the batch runner (``base.batching``: ``memory_chunk`` sizes them, ``chunk_calls``
+pads them by repeating a scenario, ``dispatch`` places and runs them); with a mesh,
+every batch is padded to a multiple of its device count and sharded along the batch
+axis.
 """
 
 from __future__ import annotations
@@ -17,9 +20,9 @@ from functools import partial
 import jax
 import numpy as np
 
-from jaxplace.base.devices import padded_size, shard
+from jaxplace.base.batching import Call, bucketed_size, chunk_calls, dispatch, memory_chunk
 from jaxplace.base.errors import InputError
-from jaxplace.base.padding import MAP_BUCKET, OBJECT_BUCKET, batch_size, round_up
+from jaxplace.base.padding import MAP_BUCKET, OBJECT_BUCKET, round_up
 from jaxplace.core.params import PARAM_NAMES, FieldConfig, Params
 from jaxplace.core.planner import (
     NOTHING_REACHABLE,
@@ -162,14 +165,6 @@ def _field_key(s: Scenario) -> tuple:
     )
 
 
-def _chunks(items: list, size: int) -> list[list]:
-    return [items[i : i + size] for i in range(0, len(items), size)]
-
-
-def _padded(rows: list, size: int) -> list:
-    return rows + [rows[0]] * (size - len(rows))
-
-
 def _check_memory(scenarios: list[Scenario], shape: tuple[int, int, int], budget: int) -> None:
     """Refuse a map whose fields alone would not fit the device's memory."""
     need = PREPARE_FACTOR * field_bytes(*shape)
@@ -232,20 +227,21 @@ def plan_scenarios(
     groups: dict[tuple, dict[tuple, list[int]]] = {}
     for i, s in enumerate(scenarios):
         groups.setdefault(_bucket(s.env), {}).setdefault(_field_key(s), []).append(i)
+    multiple = 1 if mesh is None else mesh.size
     for shape, by_key in groups.items():
         members = list(by_key.values())  # per distinct fields: its scenarios
         _check_memory([scenarios[m[0]] for m in members], shape, chunk_bytes)
         per = field_bytes(*shape)
-        prep_chunk = max(1, min(MAX_PREPARE_CHUNK, chunk_bytes // (PREPARE_FACTOR * per)))
-        plan_chunk = max(1, min(MAX_PLAN_CHUNK, chunk_bytes // (PLAN_FACTOR * per)))
+        prep_chunk = memory_chunk(chunk_bytes, PREPARE_FACTOR * per, MAX_PREPARE_CHUNK)
+        plan_chunk = memory_chunk(chunk_bytes, PLAN_FACTOR * per, MAX_PLAN_CHUNK)
         chunked = len(members) > prep_chunk or sum(map(len, members)) > plan_chunk
-        for part in _chunks(members, prep_chunk):
-            prep_size = prep_chunk if len(members) > prep_chunk else None
+        size = bucketed_size(len(members), prep_chunk, multiple)
+        for part in chunk_calls(np.arange(len(members)), prep_chunk, size):
             _plan_part(
                 scenarios,
-                part,
+                [members[u] for u in part.index],
+                part.count,
                 shape,
-                prep_size,
                 plan_chunk,
                 results,
                 mesh,
@@ -254,58 +250,53 @@ def plan_scenarios(
     return results
 
 
-def _sized(n: int, mesh) -> int:
-    """A batch of ``n`` padded to a multiple of ``mesh``'s device count."""
-    return n if mesh is None else padded_size(n, mesh)
-
-
-def _placed(tree, mesh):
-    """``tree`` sharded over ``mesh`` along its leading axis (as is without a mesh)."""
-    return tree if mesh is None or mesh.size == 1 else shard(tree, mesh)
-
-
 def _plan_part(
-    scenarios, part: list[list[int]], shape, prep_size: int | None, plan_chunk: int, results, mesh=None, report=None
+    scenarios, part: list[list[int]], real: int, shape, plan_chunk: int, results, mesh=None, report=None
 ) -> None:
-    """Prepare the distinct scenes of ``part`` (one list of scenario indices each) and
-    plan all their scenarios into ``results``."""
+    """Prepare the distinct scenes of ``part`` (one list of scenario indices each, the
+    first ``real`` of them real, the others padding) in one call and plan all their
+    scenarios into ``results``, in calls of at most ``plan_chunk``."""
     h, w, k = shape
-    firsts = [scenarios[m[0]] for m in part]
-    size = _sized(prep_size or batch_size(len(firsts)), mesh)
-    unique = _padded(firsts, size)
-    scenes = Scene(*(np.stack(x) for x in zip(*(padded_arrays(s.env, (h, w), k) for s in unique))))
-    scenes, config = _placed((scenes, _stack_config(unique)), mesh)
-    fields = prepare_batch(scenes, config, **_static_bounds(firsts, (h, w)))
-    which = {i: u for u, m in enumerate(part) for i in m}
-    rows = sorted(which)
+    unique = [scenarios[m[0]] for m in part]
+
+    def scene_inputs(call):
+        scenes = Scene(*(np.stack(x) for x in zip(*(padded_arrays(s.env, (h, w), k) for s in unique))))
+        return scenes, _stack_config(unique)
+
+    def prepare_call(call, batch):  # the scenes as placed on the devices, and their fields
+        scenes, config = batch
+        return scenes, prepare_batch(scenes, config, **_static_bounds(unique[:real], (h, w)))
+
+    call = Call(np.arange(len(part)), np.arange(len(part)) < real)
+    ((_, (scenes, fields)),) = dispatch([call], prepare_call, scene_inputs, mesh=mesh, host=None)
+    which = {i: u for u, m in enumerate(part[:real]) for i in m}
     by_n_max: dict[int, list[int]] = {}
-    for i in rows:
+    for i in sorted(which):
         by_n_max.setdefault(scenarios[i].n_max, []).append(i)
     for n_max, idx in by_n_max.items():
-        many = len(idx) > plan_chunk
-        for chunk in _chunks(idx, plan_chunk):
-            batch = _padded(chunk, _sized(plan_chunk if many else batch_size(len(chunk)), mesh))
-            group = [scenarios[i] for i in batch]
+
+        def scenario_inputs(call):
+            group = [scenarios[i] for i in call.index]
             arrays = [padded_arrays(s.env, (h, w), k) for s in group]
-            per_scenario = _placed(
-                (
-                    _stack_params(group),
-                    np.stack([a[3] for a in arrays]),
-                    np.stack([a[5] for a in arrays]),
-                    _stack_model(group),
-                    _stack_observation(group),
-                    np.array([which[i] for i in batch], np.int32),
-                ),
-                mesh,
+            return (
+                _stack_params(group),
+                np.stack([a[3] for a in arrays]),
+                np.stack([a[5] for a in arrays]),
+                _stack_model(group),
+                _stack_observation(group),
+                np.array([which[int(i)] for i in call.index], np.int32),
             )
-            params, obj_class, obj_help, model, obs, index = per_scenario
-            plans = jax.device_get(
-                _plan_indexed(params, scenes, fields, obj_class, obj_help, model, obs, index, n_max=n_max)
-            )
-            for row, i in enumerate(chunk):
+
+        def plan_call(call, batch, n_max=n_max):
+            params, obj_class, obj_help, model, obs, index = batch
+            return _plan_indexed(params, scenes, fields, obj_class, obj_help, model, obs, index, n_max=n_max)
+
+        calls = chunk_calls(idx, plan_chunk, bucketed_size(len(idx), plan_chunk, 1 if mesh is None else mesh.size))
+        for call, plans in dispatch(calls, plan_call, scenario_inputs, mesh=mesh, host=jax.device_get):
+            for row, i in zip(np.flatnonzero(call.real), call.items):
                 results[i] = _result(scenarios[i], plans, row)
             if report is not None:
-                report(len(chunk))
+                report(call.count)
 
 
 def _result(s: Scenario, plans: Plan, row: int) -> dict:

@@ -4,7 +4,7 @@ Every process builds the same setup (``pipeline.setup``), runs its contiguous sh
 of the trajectories (``devices.process_slice``, with the noise they have in the whole
 set) and writes its results to ``SHARDS/part-I-of-N.npz``; process 0 waits for every
 part (``JAXPLACE_MERGE_TIMEOUT`` seconds, default 3600), merges them in order into
-the result of a run of one process, and removes the parts.
+the result of a run of one process (``base.batching.merge``), and removes the parts.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from jaxplace.base import devices
+from jaxplace.base import batching, devices
 from jaxplace.base.errors import InputError
 from jaxplace.evaluation.pipeline import Evaluation, evaluation, run_loop, setup
 from jaxplace.formats.files import write_file
@@ -87,8 +87,8 @@ def evaluate_share(
     parts = []
     for path in wait_for_parts(shards, processes.count, timeout):
         with np.load(path) as z:
-            parts.append([z[f"arr_{k}"] for k in range(len(leaves))])
-    merged = jax.tree_util.tree_unflatten(treedef, [np.concatenate(xs) for xs in zip(*parts)])
+            parts.append(jax.tree_util.tree_unflatten(treedef, [z[f"arr_{k}"] for k in range(len(leaves))]))
+    merged = batching.merge(parts)  # the shares in process order: the items in input order
     shutil.rmtree(shards, ignore_errors=True)
     return evaluation(
         su,

@@ -1,23 +1,24 @@
 """The host driver of the closed loop: many trajectories in chunks of compiled calls.
 
 ``simulate`` groups trajectories (a ``sampling.Trajectories``) by environment and
-steps ``chunk // E`` trajectories of every environment at once per compiled call
-(``loop.simulate_worlds``; groups padded by repeating a trajectory, whose copies are
-dropped), so one compilation serves the whole run; with several devices, each call's
-trajectories are sharded over them (``jaxplace.base.devices``); ``simulate_trace`` runs one
+steps up to ``chunk // E`` trajectories of every environment at once per compiled call
+(``loop.simulate_worlds``), the calls balanced and laid out by the batch runner
+(``base.batching.group_calls``: groups padded by repeating a trajectory, whose copies
+are dropped), so one compilation serves the whole run; with several devices, each
+call's trajectories are sharded over them (``jaxplace.base.devices``); ``simulate_trace`` runs one
 trajectory with its full record. Both take the settings as a ``settings.Protocol``
 and fit the motion loops' static bounds to the data (``settings.fit_bounds``).
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Sequence
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxplace.base import batching
 from jaxplace.base import devices as devices_mod
 from jaxplace.core.planner import Model, default_model
 from jaxplace.sim import metrics as metrics_mod
@@ -144,29 +145,19 @@ def simulate(
     groups = [np.flatnonzero(env == e) for e in present]
     sub = world if len(present) == n_env else jax.tree_util.tree_map(lambda x: x[jnp.asarray(present)], world)
     mesh = devices_mod.local_mesh(devices)
-    largest = max(len(g) for g in groups)
-    n_calls = int(math.ceil(largest / max(1, int(chunk) // len(present))))
-    per_env = devices_mod.padded_size(math.ceil(largest / n_calls), mesh)  # balanced, a multiple of the devices
-    n_calls = int(math.ceil(largest / per_env))
+    per_env = batching.balanced(max(len(g) for g in groups), int(chunk) // len(present), mesh.size)
     if mesh.size > 1:
         params, sim, model, sub = devices_mod.replicate((params, sim, model, sub), mesh)
-    out = None  # per leaf: [n, ...], filled chunk by chunk (vectorised scatter, no per-trajectory loop)
-    for c in range(n_calls):
-        parts = [g[c * per_env : (c + 1) * per_env] for g in groups]
-        idx = np.stack([np.concatenate([p, np.full(per_env - len(p), g[0])]) for p, g in zip(parts, groups)])
-        trajs = trajectory_arrays(trajectories, idx.reshape(-1), keys)
-        trajs = jax.tree_util.tree_map(lambda x: x.reshape((len(present), per_env) + x.shape[1:]), trajs)
-        if mesh.size > 1:
-            trajs = devices_mod.shard(trajs, mesh, axis=1)
-        res = simulate_worlds(params, sim, model, sub, trajs, None, static=static, policies=pol, dynamics=dynamics)
-        res = jax.tree_util.tree_map(np.asarray, res)
-        if out is None:
-            out = jax.tree_util.tree_map(lambda x: np.empty((n,) + x.shape[2:], x.dtype), res)
-        for e, p in enumerate(parts):
-            if len(p):
-                jax.tree_util.tree_map(lambda o, x, e=e, p=p: o.__setitem__(p, x[e, : len(p)]), out, res)
-        if progress is not None:
-            progress(sum(len(p) for p in parts))
+
+    def inputs(call: batching.Call) -> TrajectoryArrays:  # [E, per_env, ...]
+        trajs = trajectory_arrays(trajectories, call.index.reshape(-1), keys)
+        return jax.tree_util.tree_map(lambda x: x.reshape(call.index.shape + x.shape[1:]), trajs)
+
+    def step(call, trajs):
+        return simulate_worlds(params, sim, model, sub, trajs, None, static=static, policies=pol, dynamics=dynamics)
+
+    calls = batching.group_calls(groups, per_env)
+    out = batching.run(calls, step, inputs, n=n, mesh=mesh, shard_axis=1, progress=progress)
     _check_short(out)
     return with_host_metrics(out, static.dt)
 

@@ -1,5 +1,6 @@
 """Running a sweep: every group of combinations through one compiled program
-(``run_group``, ``simulate_grid``) and the whole sweep into its folder (``run_sweep``).
+(``run_group``, ``simulate_grid``; its calls laid out and run by the batch runner,
+``base.batching``) and the whole sweep into its folder (``run_sweep``).
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxplace.base import batching
 from jaxplace.base import devices as devices_mod
 from jaxplace.base.errors import InputError
 from jaxplace.evaluation.sweep.config import Config, combinations, describe_combo, kind
@@ -111,55 +113,40 @@ def run_group(
     sub = world if len(present) == n_env else jax.tree_util.tree_map(lambda x: x[jnp.asarray(present)], world)
     mesh = devices_mod.local_mesh(devices)
     lay = layout(len(protocols), [len(g) for g in groups], chunk)
-    lay = lay._replace(per_env=devices_mod.padded_size(lay.per_env, mesh))
     if mesh.size > 1:
         params, sim, model, sub = devices_mod.replicate((params, sim, model, sub), mesh)
-    calls = []  # per call: its trajectories on the device [E, per_env, ...] and the real ones of each env
-    for c in range(lay.trajectory_calls):
-        parts = [g[c * lay.per_env : (c + 1) * lay.per_env] for g in groups]
-        idx = np.stack([np.concatenate([p, np.full(lay.per_env - len(p), g[0])]) for p, g in zip(parts, groups)])
-        trajs = trajectory_arrays(trajectories, idx.reshape(-1), keys)
-        trajs = jax.tree_util.tree_map(lambda x, s=idx.shape: x.reshape(s + x.shape[1:]), trajs)
-        if mesh.size > 1:
-            trajs = devices_mod.shard(trajs, mesh, axis=1)
-        calls.append((trajs, parts))
+    traj_calls = batching.group_calls(groups, devices_mod.padded_size(lay.per_env, mesh))
+    placed = []  # each trajectory call's inputs on the devices [E, per_env, ...], shared by every block
+    for c in traj_calls:
+        trajs = trajectory_arrays(trajectories, c.index.reshape(-1), keys)
+        trajs = jax.tree_util.tree_map(lambda x, s=c.index.shape: x.reshape(s + x.shape[1:]), trajs)
+        placed.append(devices_mod.shard(trajs, mesh, axis=1) if mesh.size > 1 else trajs)
+    blocks = batching.chunk_calls(np.arange(len(protocols)), lay.per_call, fill="last")  # combinations per call
+    blocks = [b for b in blocks if skip is None or not all(skip(int(i)) for i in b.items)]
+    # one call per (block, trajectory call), in block order; the tag names both
+    calls = [c._replace(tag=(b, t)) for b in blocks for t, c in enumerate(traj_calls)]
+    taken = {}  # the settings of the block in flight (gathered once per block)
 
-    def launch(block):  # dispatch a block's calls (asynchronous: nothing waits for the device here)
-        take = jnp.asarray(block + [block[-1]] * (lay.per_call - len(block)))
-        p_blk = jax.tree_util.tree_map(lambda x: x[take], params)
-        s_blk = jax.tree_util.tree_map(lambda x: x[take], sim)
-        run = lambda trajs: simulate_grid(  # noqa: E731
-            p_blk, s_blk, model, sub, trajs, static=static, policies=pol, dynamics=dynamics
-        )
-        return block, [run(trajs) for trajs, _ in calls]
+    def step(call, _):
+        block, t = call.tag
+        if t == 0:
+            take = jnp.asarray(block.index)
+            taken["block"] = jax.tree_util.tree_map(lambda x: x[take], (params, sim))
+        p_blk, s_blk = taken["block"]
+        return simulate_grid(p_blk, s_blk, model, sub, placed[t], static=static, policies=pol, dynamics=dynamics)
 
-    def collect(block, results):
-        out = {}
-        for res, (_, parts) in zip(results, calls):
-            res = with_host_metrics(jax.tree_util.tree_map(np.asarray, res), static.dt)
-            if np.any(res.short):
-                raise RuntimeError(
-                    "a motion loop ran out of iterations: SimStatic's bounds are too small for these inputs"
-                )
-            for m in METRICS:
-                x = getattr(res.metrics, m)  # [per_call, E, per_env, A]
-                if m not in out:
-                    out[m] = np.empty((len(block), n) + x.shape[3:], x.dtype)
-                for e, p in enumerate(parts):
-                    if len(p):
-                        out[m][:, p] = x[: len(block), e, : len(p)]
-        return block, out
-
-    todo = [list(range(i, min(i + lay.per_call, len(protocols)))) for i in range(0, len(protocols), lay.per_call)]
-    todo = [b for b in todo if skip is None or not all(skip(i) for i in b)]
-    pending = None
-    for block in todo:  # one block in flight while the previous one is written
-        job = launch(block)
-        if pending is not None:
-            yield collect(*pending)
-        pending = job
-    if pending is not None:
-        yield collect(*pending)
+    out = None  # per block: metrics [len(block), N, A]
+    # one block in flight while the previous one is collected and written
+    for call, res in batching.dispatch(calls, step, ahead=len(traj_calls)):
+        block, t = call.tag
+        res = with_host_metrics(res, static.dt)
+        if np.any(res.short):
+            raise RuntimeError("a motion loop ran out of iterations: SimStatic's bounds are too small for these inputs")
+        real = jax.tree_util.tree_map(lambda x, k=block.count: x[:k], res.metrics)  # [len(block), E, per_env, A]
+        out = batching.scatter(out, call, real, n, axis=1)
+        if t == len(traj_calls) - 1:
+            yield [int(i) for i in block.items], {m: getattr(out, m) for m in METRICS}
+            out = None
 
 
 class Sweep(NamedTuple):
