@@ -46,7 +46,7 @@ from jaxplace.core.params import Params, Temperatures
 from jaxplace.core.planner import Fields, Model, Observation, Scene, plan
 from jaxplace.core.relaxed import soft_plan
 from jaxplace.sim.driver import fitted_static, trajectory_arrays, trajectory_keys
-from jaxplace.sim.person import DONE, DWELL, TrajectoryArrays, observe, person_init, person_step
+from jaxplace.sim.person import DONE, DWELL, TrajectoryArrays, person_trace
 from jaxplace.sim.settings import Protocol, SimParams, SimStatic
 from jaxplace.sim.world import EnvWorld, World, env_world, scene
 
@@ -72,26 +72,14 @@ class Records(NamedTuple):
     phase: Int[Array, "B U"]  # person.DWELL, TO_WAYPOINT, TO_OBJECT or DONE
 
 
-def _records_one(sim: SimParams, world: EnvWorld, traj: TrajectoryArrays, static: SimStatic):
-    spu, dt = static.steps_per_update, static.dt
-
-    def update(person, u):
-        obs = observe(person, traj, world, sim.heading_noise, jax.random.fold_in(traj.key, u))
-        rec = (obs, person.phase != DONE, person.leg, person.phase)
-
-        def inner(p, i):
-            t0 = (u * spu + i).astype(jnp.float32) * jnp.float32(dt)
-            return person_step(p, traj, world, t0, static)[0], None
-
-        person, _ = jax.lax.scan(inner, person, jnp.arange(spu))
-        return person, rec
-
-    _, rec = jax.lax.scan(update, person_init(traj, world), jnp.arange(static.num_updates))
-    return Records(*rec)
+def _records_one(sim: SimParams, world: EnvWorld, traj: TrajectoryArrays, static: SimStatic) -> Records:
+    _, rec = person_trace(traj, world, sim, static)
+    return Records(rec.obs, rec.active, rec.leg, rec.phase)
 
 
 #: ``(sim, env_world, trajectories [B, ...])`` -> ``Records [B, U]``: the same person,
-#: observations and heading noise as the closed loop (``sim.loop``), without a robot.
+#: observations and heading noise as the closed loop (``sim.person.person_trace``, the
+#: person's updates the closed loop runs), without a robot.
 person_records = jax.jit(
     lambda sim, world, trajs, *, static: jax.vmap(lambda tr: _records_one(sim, world, tr, static))(trajs),
     static_argnames=("static",),

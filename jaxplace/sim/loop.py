@@ -1,11 +1,13 @@
 """The closed loop of person, planner and robots (SPEC 10), as one JAX program.
 
 One trajectory is a ``lax.scan`` over planner updates (every ``1 / f_update``
-seconds) with an inner ``lax.scan`` over the ``dt`` steps between them; the person
-(``person``) is simulated once per trajectory and the approaches (``policies``) are
-``vmap``-ed inside, so every approach sees the very same person; trajectories are
-``vmap``-ed outside (``simulate_batch``, ``simulate_worlds``). The host driver that
-chunks many trajectories is ``driver``.
+seconds). Each update first runs the person through its ``dt`` steps
+(``person.person_update``: the observation, then the steps and their events; the
+person does not react to the robot), then the robots through the same steps (an inner
+``lax.scan`` over the person's step records). The person is simulated once per
+trajectory and the approaches (``policies``) are ``vmap``-ed inside, so every approach
+sees the very same person; trajectories are ``vmap``-ed outside (``simulate_batch``,
+``simulate_worlds``). The host driver that chunks many trajectories is ``driver``.
 
 * **Observation** (each update): the person's nearest cell, heading, speed (the
   leg's speed while walking, 0 while dwelling), and the last object used (the one
@@ -60,15 +62,7 @@ from jaxplace.sim import metrics as metrics_mod
 from jaxplace.sim import policies as policies_mod
 from jaxplace.sim.dynamics import KINEMATIC, Dynamics
 from jaxplace.sim.metrics import Metrics, MetricsAcc
-from jaxplace.sim.motion import edge_position
-from jaxplace.sim.person import (
-    DONE,
-    TrajectoryArrays,
-    next_help_object,
-    observe,
-    person_init,
-    person_step,
-)
+from jaxplace.sim.person import DONE, StepRecord, TrajectoryArrays, person_init, person_trace, person_update
 from jaxplace.sim.policies import Decision, PolicyInfo
 from jaxplace.sim.settings import SimParams, SimStatic
 from jaxplace.sim.world import EnvWorld, scene
@@ -178,8 +172,6 @@ def simulate_one(
     selected by ``lax.switch`` (``ids`` may then be traced, e.g. vmapped)."""
     dt = static.dt
     spu = static.steps_per_update
-    k = world.obj_cell.shape[0]
-    length = traj.objects.shape[0]
     n_app = len(policies) if ids is None else ids.shape[0]
     sc = scene(world)
     person = person_init(traj, world)
@@ -216,14 +208,14 @@ def simulate_one(
     def update(carry, u):
         person, robots, pstates, short = carry
         t = (u * spu).astype(jnp.float32) * jnp.float32(dt)
-        key = jax.random.fold_in(traj.key, u)
-        obs = observe(person, traj, world, sim.heading_noise, key)
+        person, rec = person_update(person, traj, world, u, sim, static)  # the person first: it ignores the robot
+        obs = rec.obs
         p: Plan = plan(params, sc, world.fields, model, obs, static.n_max)
         info = PolicyInfo(
             plan=p,
-            person_pos=edge_position(person.edge),
+            person_pos=rec.position,
             robot_pos=jnp.zeros((2,), jnp.float32),
-            oracle_object=next_help_object(person, traj, world),
+            oracle_object=rec.next_help,
             sim=sim,
             time=t,
         )
@@ -231,24 +223,18 @@ def simulate_one(
         rpos = jax.vmap(lambda s: dynamics.position(s, world))(robots.state)
         decisions, pstates = decide(ids, pstates, cells, rpos, obs, info)
 
-        def inner(c, i):
-            person, robots, short = c
-            t0 = (u * spu + i).astype(jnp.float32) * jnp.float32(dt)
-            active = person.phase != DONE
-            person, ev = person_step(person, traj, world, t0, static)
-            obj = traj.objects[_clip(ev.arrived_leg, length)]
-            call = active & ev.arrived & (ev.arrived_leg >= 1) & world.obj_help[_clip(obj, k)]
-            ppos = edge_position(person.edge)
+        def inner(c, st: StepRecord):  # the robots step by step along the person's steps
+            robots, short = c
             robots, (rpos, calls, tta, assisting, r_short) = robot_step(
-                robots, decisions, ppos, obj, call, ev.left, active
+                robots, decisions, st.position, st.call_object, st.call, st.left, st.active
             )
-            short = short | ev.short | jnp.any(r_short)
-            rec = (t0 + jnp.float32(dt), ppos, rpos, active, calls, tta, assisting) if trace else None
-            return (person, robots, short), rec
+            short = short | st.short | jnp.any(r_short)
+            out = (st.time + jnp.float32(dt), st.position, rpos, st.active, calls, tta, assisting) if trace else None
+            return (robots, short), out
 
-        (person, robots, short), rec = jax.lax.scan(inner, (person, robots, short), jnp.arange(spu))
+        (robots, short), out = jax.lax.scan(inner, (robots, short), rec.steps)
         urec = (obs, decisions.target, decisions.move, person.phase) if trace else None
-        return (person, robots, pstates, short), (rec, urec)
+        return (person, robots, pstates, short), (out, urec)
 
     carry = (person, robots, pstates, jnp.array(False))
     (person, robots, _, short), (rec, urec) = jax.lax.scan(update, carry, jnp.arange(static.num_updates))
@@ -291,23 +277,10 @@ simulate_worlds = jax.jit(_simulate_worlds, static_argnames=("static", "policies
 
 def _person_observations(sim, world, traj, *, static):
     """The observations the planner gets at every update of one trajectory (the
-    person only; no robot), and whether the trajectory is still active then."""
-    spu = static.steps_per_update
-    dt = static.dt
-
-    def update(person, u):
-        obs = observe(person, traj, world, sim.heading_noise, jax.random.fold_in(traj.key, u))
-        active = person.phase != DONE
-
-        def inner(p, i):
-            t0 = (u * spu + i).astype(jnp.float32) * jnp.float32(dt)
-            return person_step(p, traj, world, t0, static)[0], None
-
-        person, _ = jax.lax.scan(inner, person, jnp.arange(spu))
-        return person, (obs, active)
-
-    _, (obs, active) = jax.lax.scan(update, person_init(traj, world), jnp.arange(static.num_updates))
-    return obs, active
+    person only, ``person.person_trace``), and whether the trajectory is still active
+    then."""
+    _, rec = person_trace(traj, world, sim, static)
+    return rec.obs, rec.active
 
 
 #: ``(sim, env_world, trajectories [B, ...])`` -> observations ``[B, U, ...]`` and

@@ -9,6 +9,13 @@ graph's edges (``motion.advance``) and event times (arrival, departure) are exac
 within a step. Heading: along the current edge while walking, plus
 ``N(0, heading_noise)`` drawn at each observation; while dwelling, facing the object
 (``world.obj_facing``) without noise.
+
+The person does not react to the robot, so one function says what the person does
+during a planner update and what the planner observes (``person_update``: the
+observation, then the update's steps with their events); the closed loop
+(``loop.simulate_one``) runs the robots over its step records, and the whole
+trajectory (``person_trace``) gives the observation streams (``loop.person_observations``)
+and the tuning surrogate's records.
 """
 
 from __future__ import annotations
@@ -21,8 +28,8 @@ from jaxtyping import Array, Bool, Float, Int, UInt32
 
 from jaxplace.core.planner import Observation
 from jaxplace.sim.bounded import bounded_while
-from jaxplace.sim.motion import EdgeState, advance, heading, nearest_cell, rest_at
-from jaxplace.sim.settings import SimStatic
+from jaxplace.sim.motion import EdgeState, advance, edge_position, heading, nearest_cell, rest_at
+from jaxplace.sim.settings import SimParams, SimStatic
 from jaxplace.sim.world import EnvWorld
 
 _T_EPS = 1e-6  # s
@@ -183,6 +190,77 @@ def next_help_object(p: PersonState, traj: TrajectoryArrays, world: EnvWorld) ->
     return jnp.where(ok.any() & (p.phase != DONE), traj.objects[first], -1)
 
 
+# --------------------------------------------------------------------------- the person's trace
+
+
+class StepRecord(NamedTuple):
+    """One ``dt`` step of the person (``[S]`` within an update, ``S = steps_per_update``):
+    what a robot stepping alongside needs."""
+
+    time: Float[Array, ""]  # s, the start of the step
+    active: Bool[Array, ""]  # the trajectory had not ended when the step began
+    position: Float[Array, "2"]  # cells, at the end of the step
+    call: Bool[Array, ""]  # arrived during the step at an object with h = 1 (not the first object)
+    call_object: Int[Array, ""]  # the object arrived at (valid where ``call``)
+    left: Bool[Array, ""]  # left the object it dwelt at during the step
+    short: Bool[Array, ""]  # a loop bound was too small
+
+
+class UpdateRecord(NamedTuple):
+    """One planner update of the person (``[U]`` along a trajectory): what the planner
+    observes at its start, where the person is in its trajectory then, and its steps
+    until the next update."""
+
+    obs: Observation  # what the planner observes (robot cell not filled in)
+    active: Bool[Array, ""]  # the trajectory had not ended at the update
+    leg: Int[Array, ""]  # index of the object dwelt at or walked to
+    phase: Int[Array, ""]  # DWELL, TO_WAYPOINT, TO_OBJECT or DONE
+    position: Float[Array, "2"]  # cells
+    next_help: Int[Array, ""]  # ground truth: the next object with h = 1 (``next_help_object``)
+    steps: StepRecord  # [S]
+
+
+def person_update(
+    p: PersonState,
+    traj: TrajectoryArrays,
+    world: EnvWorld,
+    u: Int[Array, ""],
+    sim: SimParams,
+    static: SimStatic,
+) -> tuple[PersonState, UpdateRecord]:
+    """Planner update ``u`` of the person: the observation at its start (heading noise
+    ``sim.heading_noise`` drawn from ``fold_in(traj.key, u)``), then its
+    ``static.steps_per_update`` steps of ``dt`` (``person_step``) with their events.
+    The person does not react to the robot, so this is all of the person the closed
+    loop, the observation streams and the tuning surrogate see."""
+    spu, dt = static.steps_per_update, static.dt
+    length = traj.objects.shape[0]
+    k = world.obj_cell.shape[0]
+    obs = observe(p, traj, world, sim.heading_noise, jax.random.fold_in(traj.key, u))
+    head = (obs, p.phase != DONE, p.leg, p.phase, edge_position(p.edge), next_help_object(p, traj, world))
+
+    def step(p, i):
+        t0 = (u * spu + i).astype(jnp.float32) * jnp.float32(dt)
+        active = p.phase != DONE
+        p, ev = person_step(p, traj, world, t0, static)
+        obj = traj.objects[_clip(ev.arrived_leg, length)]
+        call = active & ev.arrived & (ev.arrived_leg >= 1) & world.obj_help[_clip(obj, k)]
+        return p, StepRecord(t0, active, edge_position(p.edge), call, obj, ev.left, ev.short)
+
+    p, steps = jax.lax.scan(step, p, jnp.arange(spu))
+    return p, UpdateRecord(*head, steps)
+
+
+def person_trace(
+    traj: TrajectoryArrays, world: EnvWorld, sim: SimParams, static: SimStatic
+) -> tuple[PersonState, UpdateRecord]:
+    """The whole trajectory: ``person_update`` at every planner update from
+    ``person_init``; returns the final state and the records ``[U, ...]``."""
+    return jax.lax.scan(
+        lambda p, u: person_update(p, traj, world, u, sim, static), person_init(traj, world), jnp.arange(static.num_updates)
+    )
+
+
 __all__ = [
     "DONE",
     "DWELL",
@@ -190,10 +268,14 @@ __all__ = [
     "TO_WAYPOINT",
     "PersonEvents",
     "PersonState",
+    "StepRecord",
     "TrajectoryArrays",
+    "UpdateRecord",
     "next_help_object",
     "observe",
     "person_init",
     "person_step",
+    "person_trace",
+    "person_update",
     "walking",
 ]
