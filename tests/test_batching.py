@@ -42,6 +42,12 @@ def test_chunk_calls_cover_every_item_once_and_pad_with_real_items(n, per, size,
         assert c.count == len(part) and np.all(c.real[: len(part)]) and not np.any(c.real[len(part) :])
 
 
+def test_unpadded_chunk_calls_hold_only_their_items():
+    calls = batching.chunk_calls(np.arange(10, 20), 4, pad=False)
+    assert [c.index.tolist() for c in calls] == [[10, 11, 12, 13], [14, 15, 16, 17], [18, 19]]
+    assert all(c.real.all() for c in calls)
+
+
 def test_chunk_calls_refuse_a_batch_smaller_than_the_chunk():
     with pytest.raises(ValueError):
         batching.chunk_calls(np.arange(10), 4, 3)

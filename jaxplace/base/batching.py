@@ -79,10 +79,13 @@ def bucketed_size(n: int, per: int, multiple: int = 1) -> int:
     return round_up(size, multiple)
 
 
-def chunk_calls(items, per: int, size: int | None = None, *, fill: str = "first", tag=None) -> list[Call]:
+def chunk_calls(
+    items, per: int, size: int | None = None, *, fill: str = "first", pad: bool = True, tag=None
+) -> list[Call]:
     """``items`` (a 1-d array of indices) in calls of ``per`` each (the last may hold
     fewer), every call padded to ``size`` (default ``per``) by repeating the call's
-    ``"first"`` or ``"last"`` item."""
+    ``"first"`` or ``"last"`` item; ``pad=False``: no padding (a shorter last call is a
+    batch shape of its own)."""
     items = np.asarray(items, np.int64).reshape(-1)
     per = max(1, int(per))
     size = per if size is None else int(size)
@@ -91,9 +94,9 @@ def chunk_calls(items, per: int, size: int | None = None, *, fill: str = "first"
     calls = []
     for start in range(0, len(items), per):
         part = items[start : start + per]
-        pad = np.full(size - len(part), part[0] if fill == "first" else part[-1], np.int64)
-        real = np.arange(size) < len(part)
-        calls.append(Call(np.concatenate([part, pad]), real, tag))
+        n = size if pad else len(part)
+        extra = np.full(n - len(part), part[0] if fill == "first" else part[-1], np.int64)
+        calls.append(Call(np.concatenate([part, extra]), np.arange(n) < len(part), tag))
     return calls
 
 

@@ -41,6 +41,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
+from jaxplace.base import batching
 from jaxplace.core.candidates import Candidates, Pruning, prune
 from jaxplace.core.params import Params, Temperatures
 from jaxplace.core.planner import Fields, Model, Observation, Scene, plan
@@ -276,14 +277,16 @@ def build_streams(
         obj_cand = np.asarray(data.obj_cand)
         starts = nearest_candidates(we, data.cand, np.asarray(trajectories.robot_start)[idx])
         entries, obs_parts = [], []
-        for c0 in range(0, len(idx), chunk):
-            sub = idx[c0 : c0 + chunk]
-            rec = person_records(sim, we, trajectory_arrays(trajectories, sub, keys), static=static)
-            rec = jax.tree_util.tree_map(np.asarray, rec)
-            for b, i in enumerate(sub):
+        runs = batching.dispatch(  # the environment's trajectories (positions in idx) in calls of chunk
+            batching.chunk_calls(np.arange(len(idx)), chunk, pad=False),
+            lambda call, trajs, we=we: person_records(sim, we, trajs, static=static),
+            lambda call, idx=idx: trajectory_arrays(trajectories, idx[call.index], keys),
+        )
+        for call, rec in runs:
+            for b, j in enumerate(call.items):
                 one = jax.tree_util.tree_map(lambda x, b=b: x[b], rec)
-                objects = np.asarray(trajectories.objects)[i]
-                ent = _host_stream(one, objects, help_obj, obj_cand, starts[c0 + b], n_max, offset)
+                objects = np.asarray(trajectories.objects)[idx[j]]
+                ent = _host_stream(one, objects, help_obj, obj_cand, starts[j], n_max, offset)
                 offset += 1
                 calls.append(ent["calls"])
                 entries.append(ent)
