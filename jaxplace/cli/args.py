@@ -17,16 +17,21 @@ MAX_DIGITS = 20
 MAX_TRAJECTORIES = 10_000_000
 
 
-def positive_int(text: str, high: int | None = None) -> int:
-    """A whole number >= 1 (and <= ``high``), of at most ``MAX_DIGITS`` digits."""
+def _whole(text: str) -> int:
+    """A whole number of at most ``MAX_DIGITS`` digits."""
     if len(text.strip()) > MAX_DIGITS:
         raise argparse.ArgumentTypeError(
             f"must be a whole number of at most {MAX_DIGITS} digits, got {text[:MAX_DIGITS]!r}..."
         )
     try:
-        v = int(text)
+        return int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"must be a whole number, got {text!r}") from None
+
+
+def positive_int(text: str, high: int | None = None) -> int:
+    """A whole number >= 1 (and <= ``high``), of at most ``MAX_DIGITS`` digits."""
+    v = _whole(text)
     if v < 1:
         raise argparse.ArgumentTypeError(f"must be at least 1, got {v}")
     if high is not None and v > high:
@@ -45,10 +50,7 @@ def at_most(high: int):
 
 def seed(text: str) -> int:
     """A seed in ``[0, 2**32)``."""
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a whole number, got {text!r}") from None
+    v = _whole(text)
     if not 0 <= v < 2**32:
         raise argparse.ArgumentTypeError(f"must be in [0, 2**32), got {v}")
     return v
