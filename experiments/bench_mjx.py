@@ -96,7 +96,7 @@ def physics(batches, steps, c_steps, repeat, seed):
     mujoco.mj_getState(m, d, state0, spec)
     with rollout.Rollout(nthread=threads) as pool:
         for b in batches:
-            # commands within the force limits (saturated, MJX and C MuJoCo differ: tests/test_mjx.py)
+            # commands within the force limits (saturated, MJX and C MuJoCo differ: tests/sim/test_mjx.py)
             ctrl = rng.uniform(-0.3, 0.3, (b, 3)).astype(np.float32)
             zero = jnp.zeros((b, 3), jnp.float32)
             args = (zero, zero, jnp.asarray(ctrl))

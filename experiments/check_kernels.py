@@ -42,7 +42,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path)
     args = ap.parse_args(argv)
     if jax.default_backend() != "gpu":
-        print("check_kernels: no GPU here (tests/test_raster.py checks the kernel in the interpreter)")
+        print("check_kernels: no GPU here (tests/core/test_raster.py checks the kernel in the interpreter)")
         return 2
     rng = np.random.default_rng(7)
     rows = []

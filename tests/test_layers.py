@@ -16,11 +16,14 @@ Layers, bottom up, one folder (or top-level module) each (docs/architecture.md):
 from __future__ import annotations
 
 import ast
+import sys
 from pathlib import Path
 
 import pytest
 
-PACKAGE = Path(__file__).resolve().parents[1] / "jaxplace"
+from tests.fixtures import ROOT
+
+PACKAGE = ROOT / "jaxplace"
 
 LAYERS = {
     "base": 0,
@@ -189,7 +192,7 @@ def test_the_checks_see_a_violation(tmp_path, monkeypatch):
     (pkg / "sim" / "loop.py").write_text(
         "from jaxplace.base.grid import _y\nimport jaxplace.base.grid\n\ndef g():\n    import argparse\n"
     )
-    monkeypatch.setattr(__import__(__name__), "PACKAGE", pkg)
+    monkeypatch.setattr(sys.modules[__name__], "PACKAGE", pkg)
     edges = graph()
     assert edges["jaxplace.base.grid"] == {"jaxplace.sim.loop"} and edges["jaxplace.sim.loop"] == {"jaxplace.base.grid"}
     with pytest.raises(AssertionError, match="layer 0.*imports jaxplace.sim.loop"):

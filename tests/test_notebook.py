@@ -14,7 +14,8 @@ import nbformat
 import pytest
 from nbclient import NotebookClient
 
-ROOT = Path(__file__).resolve().parents[1]
+from tests.fixtures import ROOT
+
 QUICKSTART = ROOT / "notebooks" / "01_quickstart.ipynb"
 REPRODUCE = ROOT / "notebooks" / "02_reproduce_paper.ipynb"
 TUNING = ROOT / "notebooks" / "03_tuning.ipynb"

@@ -14,7 +14,7 @@ Stage by stage, each relaxation lives beside its exact rule:
 Snapping, the reachable objects, ``T``, the prior and the belief recursion are
 smooth already (or do not depend on the parameters) and are the exact model's.
 As every temperature goes to 0, ``soft_plan`` tends to ``plan``: the same belief
-and ``w(n)``, and all the target probability on ``plan``'s target (tests/test_relaxed.py).
+and ``w(n)``, and all the target probability on ``plan``'s target (tests/core/test_relaxed.py).
 
 ``eps_d`` may be given as a dynamic scalar: the inverse distances of the utility are
 then recomputed from ``Fields.dist`` (so ``eps_d`` can be tuned); by default they are

@@ -27,7 +27,7 @@ would) at that point of the commit: ``written`` (the new set complete in its
 temporary folder, nothing committed), ``committed`` (the new set in place, the old
 set not yet deleted) or ``aside`` (the fallback without an atomic exchange: the old
 set renamed aside, the new one not yet in place). ``JAXPLACE_TEST_NO_EXCHANGE=1``
-forces that fallback. ``tests/test_outputs.py`` kills ``jaxplace evaluate`` this way
+forces that fallback. ``tests/evaluation/test_outputs.py`` kills ``jaxplace evaluate`` this way
 and checks that the folder holds the old set or the new one, never a mix. Nothing
 else reads these variables.
 """

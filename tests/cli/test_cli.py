@@ -14,9 +14,8 @@ import pytest
 import jaxplace
 from jaxplace.cli import main
 from jaxplace.core.interaction import CLASSES, uniform_interaction
+from tests.fixtures import DATA, ROOT
 
-ROOT = Path(__file__).resolve().parent.parent
-DATA = Path(__file__).parent / "data"
 MAP_FILE_SCENARIOS = DATA / "scenarios_map_file.json"
 
 GOOD = {

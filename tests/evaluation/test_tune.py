@@ -11,20 +11,19 @@
 * Bad input to ``tune`` and to ``--params`` is one line naming the file or flag and
   the field, exit status 2, nothing written.
 
-The closed-loop cases run on ``test_sim``'s small world and protocol (shared shapes).
+The closed-loop cases run on the small world and protocol of ``tests/fixtures.py`` (shared
+shapes).
 """
 
 from __future__ import annotations
 
 import json
 import math
-from dataclasses import replace
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from test_sim import PROTO, WAYPOINTS, corridor_env, flat_env, make_traj  # noqa: I001  (tests/ is on sys.path)
 
 import jaxplace as jp
 from jaxplace.cli import main
@@ -38,6 +37,7 @@ from jaxplace.formats.environment import Environment
 from jaxplace.formats.scenario import load_scenarios
 from jaxplace.sim.settings import SimParams
 from jaxplace.sim.world import build_world, scene
+from tests.fixtures import PROTO, ROOT, envs_with_waypoints, make_traj
 
 COLD = Temperatures(tau_w=1e-6, tau_u=1e-4, tau_away=1e-6, tau_v=1e-6)
 
@@ -89,9 +89,9 @@ def room_env() -> Environment:
 
 @pytest.fixture(scope="module")
 def small():
-    """The corridor and the flat of ``test_sim`` (trajectories on both) and a room
+    """The corridor and the flat of ``tests/fixtures.py`` (trajectories on both) and a room
     (``room_env``, for the synthetic case), in one world (one compiled shape)."""
-    envs = [replace(e, waypoints=wp) for e, wp in zip([corridor_env(), flat_env()], WAYPOINTS)] + [room_env()]
+    envs = [*envs_with_waypoints(), room_env()]
     world, _ = build_world(envs)
     rows = [
         (0, [0, 2, 1, 3], [2.0, 3.3, 1.7, 2.55], [0.0, 0.8, 1.3, 1.1], None, (1, 21)),
@@ -381,7 +381,7 @@ def test_tune_on_a_users_recorded_home(tmp_path, capsys):
     tune (split in time), its last day is the held-out Table I."""
     from pathlib import Path
 
-    home = Path(__file__).resolve().parents[1] / "examples" / "own_home"
+    home = ROOT / "examples" / "own_home"
     train, test = tmp_path / "flat.train.json", tmp_path / "flat.test.json"
     log = str(home / "log.csv")
     env = str(home / "home.json")

@@ -32,8 +32,8 @@ import pytest
 
 from jaxplace.cli import main
 from jaxplace.core.interaction import CLASSES, uniform_interaction
+from tests.fixtures import ROOT
 
-ROOT = Path(__file__).resolve().parent.parent
 CASE_SECONDS = 45.0  # one case (the base scenario's programs are compiled before the cases)
 N_SCENARIO, N_ENV, N_FLAGS = 240, 60, 60
 

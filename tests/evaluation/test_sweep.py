@@ -3,14 +3,13 @@ combination run alone; a sweep killed midway and rerun gives exactly the rows of
 uninterrupted one; bad configs and foreign folders are refused before anything is
 written.
 
-Runs on the two small environments of ``test_sim`` (written to files) with
+Runs on the two small environments of ``tests/fixtures.py`` (written to files) with
 ``max_time = 60`` and 4 trajectories; every sweep here has the same shapes, so the
 grid program compiles once for the module.
 """
 
 from __future__ import annotations
 
-import csv
 import json
 import os
 import signal
@@ -19,8 +18,6 @@ import sys
 from pathlib import Path
 
 import pytest
-from test_evaluate import write_env  # noqa: I001  (tests/ is on sys.path)
-from test_sim import WAYPOINTS, corridor_env, flat_env
 
 from jaxplace import cli
 from jaxplace.evaluation import pipeline, sweep
@@ -28,8 +25,8 @@ from jaxplace.sim import settings as settings_mod
 from jaxplace.sim.driver import simulate
 from jaxplace.sim.metrics import METRICS
 from jaxplace.sim.settings import SETTINGS
+from tests.fixtures import ROOT, read_csv, write_envs
 
-ROOT = Path(__file__).resolve().parents[1]
 APPROACHES = ["jaxplace", "follower", "oracle"]
 # robot_speed, follow_distance (simulation) and eps_a (planner) are dynamic: one program;
 # follow_distance 1.0 needs more iterations of the Follower's walk than 0.5 (the grid's
@@ -54,10 +51,7 @@ N_COMB = 16
 @pytest.fixture(scope="module")
 def base(tmp_path_factory):
     d = tmp_path_factory.mktemp("sweep")
-    envs = d / "envs"
-    envs.mkdir()
-    write_env(envs / "a_corridor.json", corridor_env(), WAYPOINTS[0])
-    write_env(envs / "b_flat.json", flat_env(), WAYPOINTS[1])
+    write_envs(d / "envs")
     (d / "sweep.yaml").write_text(CONFIG_YAML)
     return d
 
@@ -120,14 +114,9 @@ def swept(base, killed):
     return out, sweep.simulate_grid._cache_size() - before
 
 
-def read_rows(path: Path) -> list[dict]:
-    with open(path, newline="") as f:
-        return list(csv.DictReader(f))
-
-
 def test_outputs(swept):
     out, _ = swept
-    rows = read_rows(out / "results.csv")
+    rows = read_csv(out / "results.csv")
     keys = ["robot_speed", "follow_distance", "eps_a", "speed_mean"]
     assert list(rows[0]) == sweep.csv_header(keys)
     assert len(rows) == N_COMB * len(APPROACHES)
@@ -157,7 +146,7 @@ def test_grid_equals_each_combination_alone(base, swept):
     with that combination's settings and its group's trajectories)."""
     out, _ = swept
     cfg = sweep.load_config(base / "sweep.yaml")
-    rows = read_rows(out / "results.csv")
+    rows = read_csv(out / "results.csv")
     setups = {}
     for combo in sweep.combinations(cfg.grid):
         proto = settings_mod.protocol({**cfg.fixed, **combo})

@@ -22,13 +22,12 @@ import sys
 from pathlib import Path
 
 import pytest
-from test_sim import WAYPOINTS, corridor_env  # noqa: I001  (tests/ is on sys.path)
 
 from jaxplace.cli import main
 from jaxplace.evaluation.report import OUTPUT_FILES
 from jaxplace.formats.files import KILL_AT_ENV, NO_EXCHANGE_ENV, recover_folder, write_folder
+from tests.fixtures import ROOT, WAYPOINTS, corridor_env
 
-ROOT = Path(__file__).resolve().parent.parent
 OLD = {name: f"old {name}\n" for name in OUTPUT_FILES}
 
 SCENARIO = {

@@ -18,10 +18,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-import reference as ref
 
 import jaxplace as jp
 from jaxplace.core.params import FieldConfig, Params
+from tests import reference as ref
 
 LEAVES = ("eps_a", "eps_t", "alpha_a", "alpha_t", "f_update", "min_speed")
 BED, SOFA, CUP, CHAIR, TABLE = (ref.CLASSES.index(c) for c in ("bed", "sofa", "cup", "chair", "table"))

@@ -11,13 +11,11 @@ from __future__ import annotations
 
 import collections
 import math
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-import reference as ref
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.sparse.csgraph import connected_components
@@ -25,9 +23,11 @@ from scipy.sparse.csgraph import connected_components
 import jaxplace
 from jaxplace.core import geodesic
 from jaxplace.envs import maze
+from tests import reference as ref
+from tests.fixtures import DATA
 
 # two MovingAI benchmark maps and their problems, shipped with the tests (see SOURCE.md there)
-MOVINGAI = Path(__file__).parent / "data" / "movingai"
+MOVINGAI = DATA / "movingai"
 CANVAS = (31, 31)
 K = 6
 

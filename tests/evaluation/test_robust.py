@@ -24,8 +24,7 @@ from jaxplace.cli import args as cli_args
 from jaxplace.cli import main
 from jaxplace.evaluation import planning
 from jaxplace.formats import scenario as scenario_mod
-
-ROOT = Path(__file__).resolve().parent.parent
+from tests.fixtures import ROOT
 
 GOOD = {
     "resolution": 0.25,

@@ -7,11 +7,10 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from test_sim import PROTO, WAYPOINTS, corridor_env, flat_env, make_traj  # noqa: I001  (tests/ is on sys.path)
 
 from jaxplace.sim import metrics
 from jaxplace.sim.driver import simulate
-from jaxplace.sim.world import build_world
+from tests.fixtures import PROTO, make_traj
 
 DT = 0.1
 
@@ -70,11 +69,7 @@ def test_standing_still_never_reverses():
     assert float(m.reversals_per_min) == 0.0 and float(m.distance_travelled_m) == 0.0
 
 
-def test_follower_is_inside_the_personal_zone_more_than_static():
-    from dataclasses import replace
-
-    envs = [replace(e, waypoints=wp) for e, wp in zip([corridor_env(), flat_env()], WAYPOINTS)]
-    world, _ = build_world(envs)
+def test_follower_is_inside_the_personal_zone_more_than_static(world):
     rows = [
         (0, [0, 2, 1, 3], [2.0, 3.3, 1.7, 2.55], [0.0, 0.8, 1.3, 1.1], None, (1, 21)),
         (1, [0, 1, 2, 3], [3.0, 2.0, 2.0, 2.0], [0.0, 1.0, 1.0, 1.0], None, (6, 4)),

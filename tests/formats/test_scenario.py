@@ -24,8 +24,7 @@ from jaxplace.core.params import FieldConfig, Params
 from jaxplace.core.planner import make_model, make_observation, make_scene, plan, prepare, static_sizes
 from jaxplace.evaluation.planning import plan_scenarios
 from jaxplace.formats.scenario import load_scenarios, parse_interaction_model, parse_scenarios
-
-DATA = Path(__file__).parent / "data"
+from tests.fixtures import DATA
 
 _prepare = jax.jit(prepare, static_argnames=("max_steps", "snap_cells"))
 _plan = jax.jit(plan, static_argnums=5)

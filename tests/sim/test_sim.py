@@ -8,97 +8,16 @@ linear motion in a corridor), not from the simulator's own output.
 
 from __future__ import annotations
 
-from dataclasses import replace
-from typing import NamedTuple
-
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxplace.core.interaction import CLASS_INDEX
-from jaxplace.formats.environment import Environment
 from jaxplace.sim.driver import simulate, simulate_trace
 from jaxplace.sim.policies import APPROACHES
-from jaxplace.sim.settings import SimParams, protocol
-from jaxplace.sim.world import build_world
+from jaxplace.sim.settings import SimParams
+from tests.fixtures import CORRIDOR_COLS, PROTO, R, corridor_env, flat_env, make_traj, random_trajectories
 
-R = 0.25
-PROTO = protocol({"max_time": 60.0})  # 600 steps, 120 planner updates (shared by every test here)
 STEP = PROTO.static.dt
-
-
-def corridor_env() -> Environment:
-    """Row 1, columns 1..22 free; objects along it."""
-    free = np.zeros((3, 24), bool)
-    free[1, 1:23] = True
-    objs = [("bed", 1), ("sofa", 13), ("chair", 7), ("cup", 19), ("toilet", 22)]
-    return Environment(
-        free,
-        R,
-        np.array([[1, c] for _, c in objs], np.int32),
-        np.array([CLASS_INDEX[n] for n, _ in objs], np.int32),
-        name="corridor",
-    )
-
-
-def flat_env() -> Environment:
-    """Two rooms (rows 1-3 and 5-6) joined by a gap in the wall at columns 6-8."""
-    free = np.zeros((8, 10), bool)
-    free[1:7, 1:9] = True
-    free[4, 1:6] = False
-    objs = [("bed", (1, 1)), ("table", (6, 1)), ("refrigerator", (6, 8)), ("cup", (1, 8))]
-    return Environment(
-        free,
-        R,
-        np.array([c for _, c in objs], np.int32),
-        np.array([CLASS_INDEX[n] for n, _ in objs], np.int32),
-        name="flat",
-    )
-
-
-WAYPOINTS = [np.array([[1, 10], [1, 4]], np.int32), np.array([[3, 4], [5, 7]], np.int32)]
-
-
-class Traj(NamedTuple):
-    env: np.ndarray
-    objects: np.ndarray
-    dwell: np.ndarray
-    speed: np.ndarray
-    waypoint: np.ndarray
-    robot_start: np.ndarray
-    seed: int
-
-
-def make_traj(rows, seed=0) -> Traj:
-    """rows: (env, objects, dwell, speed, waypoint, robot_start); padded to
-    L = max_objects (as ``people.make_trajectories`` does)."""
-    L = PROTO.sampling.max_objects
-    n = len(rows)
-    out = Traj(
-        np.zeros(n, np.int32),
-        np.full((n, L), -1, np.int32),
-        np.zeros((n, L), np.float32),
-        np.zeros((n, L), np.float32),
-        np.full((n, L), -1, np.int32),
-        np.zeros((n, 2), np.int32),
-        seed,
-    )
-    for i, (e, objs, dwell, speed, wp, start) in enumerate(rows):
-        k = len(objs)
-        out.env[i] = e
-        out.objects[i, :k] = objs
-        out.dwell[i, :k] = dwell
-        out.speed[i, :k] = speed
-        out.waypoint[i, :k] = wp if wp is not None else [-1] * k
-        out.robot_start[i] = start
-    return out
-
-
-@pytest.fixture(scope="module")
-def world():
-    envs = [replace(e, waypoints=wp) for e, wp in zip([corridor_env(), flat_env()], WAYPOINTS)]
-    w, info = build_world(envs)
-    return w
 
 
 def corridor_motion(cols, dwell, speed):
@@ -122,9 +41,6 @@ def col_at(pieces, t):
         if t <= t1 + 1e-9:
             return c0 + (c1 - c0) * (t - t0) / (t1 - t0) if t1 > t0 else c0
     return pieces[-1][3]
-
-
-CORRIDOR_COLS = [1, 13, 7, 19, 22]
 
 
 # --------------------------------------------------------------------------- person
@@ -284,26 +200,8 @@ def test_every_approach_runs_and_metrics_are_sane(world):
 # --------------------------------------------------------------------------- determinism, batching
 
 
-def _random_trajectories(seed=0, n_per_env=3):
-    rng = np.random.default_rng(seed)
-    rows = []
-    for e, k, starts in ((0, 5, [(1, 3), (1, 20)]), (1, 4, [(2, 2), (6, 5)])):
-        for _ in range(n_per_env):
-            n = int(rng.integers(2, 6))
-            objs = [int(rng.integers(k))]
-            while len(objs) < n:
-                o = int(rng.integers(k))
-                if o != objs[-1]:
-                    objs.append(o)
-            wp = np.where(rng.random(n) < 0.4, rng.integers(2, size=n), -1)
-            wp[0] = -1
-            start = starts[int(rng.integers(2))]
-            rows.append((e, objs, rng.uniform(0.5, 4.0, n), rng.uniform(0.5, 1.5, n), wp.tolist(), start))
-    return make_traj(rows, seed=7)
-
-
 def test_same_seed_gives_identical_results(world):
-    tr = _random_trajectories()
+    tr = random_trajectories()
     a = simulate(PROTO, world, tr, APPROACHES, chunk=4)
     b = simulate(PROTO, world, tr, APPROACHES, chunk=4)
     for x, y in zip(a.metrics, b.metrics):
@@ -316,7 +214,7 @@ def test_same_seed_gives_identical_results(world):
 
 
 def test_batched_equals_one_by_one(world):
-    tr = _random_trajectories()
+    tr = random_trajectories()
     batched = simulate(PROTO, world, tr, APPROACHES, chunk=4)
     for i in range(len(tr.env)):
         one, _ = simulate_trace(PROTO, world, tr, i, APPROACHES)
@@ -336,7 +234,7 @@ def test_figures_from_one_trajectory(world, tmp_path):
     from jaxplace.plots import simulation as figures
     from jaxplace.sim.world import env_world, scene
 
-    tr = _random_trajectories()
+    tr = random_trajectories()
     i = 4  # a trajectory in the flat
     model = default_model()
     _, trace = simulate_trace(PROTO, world, tr, i, APPROACHES, model)

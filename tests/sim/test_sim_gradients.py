@@ -1,9 +1,9 @@
 """The closed loop is reverse-differentiable and vmappable over its dynamic settings.
 
 Every loop of the person and robot stepping is a ``bounded.bounded_while``, which
-differentiates as a bounded scan (``tests/test_bounded.py``), so ``jax.grad`` and
+differentiates as a bounded scan (``tests/sim/test_bounded.py``), so ``jax.grad`` and
 ``jax.vmap`` work over ``SimParams`` and the planner's ``Params`` through a batch of
-trajectories (``loop.simulate_batch``). Checked on the corridor of ``test_sim``:
+trajectories (``loop.simulate_batch``). Checked on the corridor of ``tests/fixtures.py``:
 
 * vmap over robot speeds equals running each speed alone;
 * the mean robot-person distance is smooth in the robot's speed and in the assist
@@ -21,7 +21,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from test_sim import PROTO, WAYPOINTS, corridor_env, flat_env, make_traj  # noqa: I001  (tests/ is on sys.path)
 
 from jaxplace.core.planner import default_model
 from jaxplace.sim import policies
@@ -29,17 +28,14 @@ from jaxplace.sim.driver import fitted_static, trajectory_arrays, trajectory_key
 from jaxplace.sim.dynamics import KINEMATIC
 from jaxplace.sim.loop import simulate_batch
 from jaxplace.sim.settings import SimParams
-from jaxplace.sim.world import build_world, env_world
+from jaxplace.sim.world import env_world
+from tests.fixtures import PROTO, make_traj
 
 APPROACHES = ("jaxplace", "oracle", "follower")
 
 
 @pytest.fixture(scope="module")
-def setup():
-    from dataclasses import replace
-
-    envs = [replace(e, waypoints=wp) for e, wp in zip([corridor_env(), flat_env()], WAYPOINTS)]
-    world, _ = build_world(envs)
+def setup(world):
     rows = [
         (0, [0, 2, 1, 3], [2.0, 3.3, 1.7, 2.55], [0.0, 0.8, 1.3, 1.1], None, (1, 21)),
         (0, [4, 1, 0], [1.5, 2.0, 2.0], [0.0, 1.0, 0.9], None, (1, 3)),

@@ -1,7 +1,7 @@
 """The ``mjx`` robot dynamics backend: a simulated mobile base (MuJoCo MJX) tracking
 the planner's grid paths in the closed loop.
 
-On the small worlds of ``test_sim`` (a one-cell corridor; two rooms joined by a gap
+On the small worlds of ``tests/fixtures.py`` (a one-cell corridor; two rooms joined by a gap
 at the end of a wall), with one compiled program per kind of check:
 
 * the MJCF model is what it says, and MJX with the settings written in at trace time
@@ -26,23 +26,19 @@ import json
 import math
 import subprocess
 import sys
-from dataclasses import replace
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from test_sim import PROTO, WAYPOINTS, _random_trajectories, corridor_env, flat_env  # noqa: I001  (tests/ is on sys.path)
 
 from jaxplace.sim.driver import simulate
 from jaxplace.sim.dynamics import BACKENDS, KINEMATIC
 from jaxplace.sim.metrics import METRICS
 from jaxplace.sim.policies import APPROACHES
 from jaxplace.sim.settings import SimParams
-from jaxplace.sim.world import build_world
+from tests.fixtures import PROTO, ROOT, envs_with_waypoints, random_trajectories, write_envs
 
-ROOT = Path(__file__).resolve().parents[1]
 R = 0.25
 DT = PROTO.static.dt
 STATIC = PROTO.static
@@ -65,12 +61,7 @@ CLEARANCE = 0.1
 
 @pytest.fixture(scope="module")
 def envs():
-    return [replace(e, waypoints=wp) for e, wp in zip([corridor_env(), flat_env()], WAYPOINTS)]
-
-
-@pytest.fixture(scope="module")
-def world(envs):
-    return build_world(envs)[0]
+    return envs_with_waypoints()
 
 
 @pytest.fixture(scope="module")
@@ -304,7 +295,7 @@ def test_told_to_stand_still_it_brakes_at_its_limit_and_stays(drives):
 def closed_loop(world, mjx_dyn):
     from jaxplace.sim.loop import simulate_worlds
 
-    tr = _random_trajectories()
+    tr = random_trajectories()
     kin = simulate(PROTO, world, tr, APPROACHES, chunk=4, dynamics=KINEMATIC)
     stiff = simulate(PROTO._replace(sim=DEFAULT._replace(**STIFF)), world, tr, APPROACHES, chunk=4, dynamics=mjx_dyn)
     cache = simulate_worlds._cache_size()
@@ -407,14 +398,9 @@ def test_importing_jaxplace_does_not_import_mujoco():
 
 
 def test_evaluate_with_mjx_records_the_backend_and_its_settings(tmp_path, closed_loop):
-    from test_evaluate import write_env
-
     from jaxplace.cli import main as cli_main
 
-    d = tmp_path / "envs"
-    d.mkdir()
-    write_env(d / "a_corridor.json", corridor_env(), WAYPOINTS[0])
-    write_env(d / "b_flat.json", flat_env(), WAYPOINTS[1])
+    d = write_envs(tmp_path / "envs")
     out = tmp_path / "out"
     args = ["--envs", str(d), "--trajectories", "4", "--out", str(out), "--set", "max_time=60", "--chunk", "4"]
     rc = cli_main(["evaluate", *args, "--quiet", "--dynamics", "mjx", "--set", "base_accel=0.8"])

@@ -17,15 +17,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_sim import WAYPOINTS, corridor_env, flat_env  # noqa: I001  (tests/ is on sys.path)
 
-ROOT = Path(__file__).resolve().parents[1]
+from tests.fixtures import ROOT, write_envs
+
 ARGS = ["--trajectories", "7", "--seed", "2", "--set", "max_time=60", "--chunk", "4", "--quiet"]
 
 
 def env(devices: int = 4, **extra) -> dict:
     e = dict(os.environ)
-    e["XLA_FLAGS"] = f"--xla_force_host_platform_device_count={devices}"
+    e["XLA_FLAGS"] = f"{e.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count={devices}".strip()  # the run's flags (conftest.py) kept
     e["JAX_PLATFORMS"] = "cpu"
     e["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT), e.get("PYTHONPATH", "")) if p)
     e.update(extra)
@@ -39,12 +39,7 @@ def evaluate(envs: Path, out: Path, *flags, environ=None) -> subprocess.Complete
 
 @pytest.fixture(scope="module")
 def envs(tmp_path_factory) -> Path:
-    d = tmp_path_factory.mktemp("envs")
-    for name, e, wp in (("a_corridor", corridor_env(), WAYPOINTS[0]), ("b_flat", flat_env(), WAYPOINTS[1])):
-        obj = e.to_json()
-        obj["waypoints"] = np.asarray(wp).tolist()
-        (d / f"{name}.json").write_text(json.dumps(obj))
-    return d
+    return write_envs(tmp_path_factory.mktemp("envs"))
 
 
 @pytest.fixture(scope="module")
@@ -177,16 +172,14 @@ def test_sharded_plans_equal_one_device(tmp_path):
 
 TUNE_SCRIPT = r"""
 import json, sys
-from dataclasses import replace
 import jax, numpy as np
-from test_sim import PROTO, WAYPOINTS, corridor_env, flat_env, make_traj
+from tests.fixtures import PROTO, envs_with_waypoints, make_traj
 from jaxplace.base import devices
 from jaxplace.evaluation import surrogate, tune
 from jaxplace.core.planner import default_model
 from jaxplace.sim.world import build_world
 
-envs = [replace(e, waypoints=wp) for e, wp in zip([corridor_env(), flat_env()], WAYPOINTS)]
-world, _ = build_world(envs)
+world, _ = build_world(envs_with_waypoints())
 traj = make_traj([
     (0, [0, 2, 1, 3], [2.0, 3.3, 1.7, 2.55], [0.0, 0.8, 1.3, 1.1], None, (1, 21)),
     (0, [4, 1, 0, 3, 1], [1.5, 2.0, 2.0, 1.0, 3.0], [0.0, 1.0, 0.9, 1.2, 0.7], None, (1, 3)),
@@ -222,10 +215,9 @@ def test_sharded_tuning_equals_one_device():
     """Data-parallel gradients: the lanes sharded over 3 devices (2 lanes padded with an
     empty one) give the one-device loss, gradient and 3 Adam steps, to float32
     rounding (the sums over lanes are reduced across devices in another order)."""
-    tests = str(Path(__file__).resolve().parent)
     out = {}
     for n in (1, 3):
-        environ = env(PYTHONPATH=os.pathsep.join((str(ROOT), tests)))
+        environ = env()  # the repository on PYTHONPATH: the script imports tests.fixtures
         r = subprocess.run(
             [sys.executable, "-c", TUNE_SCRIPT, str(n)], env=environ, capture_output=True, text=True, timeout=600
         )

@@ -18,7 +18,7 @@ from jaxplace.formats import scenario
 from jaxplace.sim import settings as sim_settings
 from jaxplace.sim.settings import Protocol, Sampling, SimParams, SimStatic
 
-DOCS = Path(__file__).resolve().parents[1] / "docs" / "settings.md"
+DOCS = Path(__file__).resolve().parents[2] / "docs" / "settings.md"
 
 
 def test_every_setting_has_a_known_group_kind_type_and_a_default_in_range():

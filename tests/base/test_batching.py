@@ -23,7 +23,7 @@ import pytest
 from jaxplace.base import batching
 from jaxplace.base.devices import Processes, process_slice
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def covered(calls) -> list[int]:
@@ -189,7 +189,7 @@ print(json.dumps(out))
 
 def test_sharded_over_several_devices_equals_one_device():
     e = dict(os.environ)
-    e["XLA_FLAGS"] = "--xla_force_host_platform_device_count=4"
+    e["XLA_FLAGS"] = f"{e.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count=4".strip()  # the run's flags (conftest.py) kept
     e["JAX_PLATFORMS"] = "cpu"
     e["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT), e.get("PYTHONPATH", "")) if p)
     r = subprocess.run([sys.executable, "-c", SHARD_SCRIPT], env=e, capture_output=True, text=True, timeout=600)

@@ -17,11 +17,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-import reference as ref
 
 import jaxplace as jp
 from jaxplace.core.params import FieldConfig, Params
 from jaxplace.formats.environment import Environment, stack_scenes, to_scene
+from tests import reference as ref
 
 H, W, KP = 12, 12, 6  # the canvas: grid and object slots
 STATIC = jp.static_sizes(FieldConfig(lookahead=1.0, snap_radius=1.0), 0.25)

@@ -13,11 +13,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-import reference as ref
 
 from jaxplace.base import grid
 from jaxplace.core import geodesic, raster
 from jaxplace.envs import maze
+from tests import reference as ref
 
 
 def decode(state: np.ndarray, q: int) -> np.ndarray:

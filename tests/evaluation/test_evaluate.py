@@ -1,13 +1,13 @@
 """``jaxplace evaluate``: outputs, their consistency, determinism, and bad input.
 
-Runs on the two small environments of ``test_sim`` (written to files here) with
-the same static settings, so the simulator compiled there is reused.
+Runs on the two small environments of ``tests/fixtures.py`` (written to files here) with
+the static settings of its ``PROTO`` (``FAST``), so the simulator compiled for the
+closed-loop tests is reused.
 """
 
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 from pathlib import Path
 
@@ -15,37 +15,18 @@ import numpy as np
 import pytest
 import scipy.special
 import scipy.stats
-from test_sim import WAYPOINTS, corridor_env, flat_env  # noqa: I001  (tests/ is on sys.path)
 
 from jaxplace.cli import evaluate
 from jaxplace.cli import main as cli_main
 from jaxplace.evaluation.report import OUTPUT_FILES
 from jaxplace.sim.metrics import METRICS
 from jaxplace.sim.policies import APPROACHES
-
-FAST = ["--set", "max_time=60", "--chunk", "4", "--quiet"]
-
-
-def write_env(path: Path, env, waypoints=None) -> Path:
-    obj = env.to_json()
-    if waypoints is not None:
-        obj["waypoints"] = np.asarray(waypoints).tolist()
-    path.write_text(json.dumps(obj))
-    return path
+from tests.fixtures import FAST, read_csv, write_envs
 
 
 @pytest.fixture
 def env_dir(tmp_path):
-    d = tmp_path / "envs"
-    d.mkdir()
-    write_env(d / "a_corridor.json", corridor_env(), WAYPOINTS[0])
-    write_env(d / "b_flat.json", flat_env(), WAYPOINTS[1])
-    return d
-
-
-def read_csv(path: Path) -> list[dict]:
-    with open(path, newline="") as f:
-        return list(csv.DictReader(f))
+    return write_envs(tmp_path / "envs")
 
 
 def test_evaluate_writes_consistent_tables(env_dir, tmp_path):

@@ -2,10 +2,10 @@
 given interaction model, per-object help flags, converted activity logs, the MIT
 activity data's replay through the same path, and bad input.
 
-The closed-loop runs use the two small environments of ``test_sim`` (here with object
-names) with the static settings of ``test_evaluate`` (``--set max_time=60 --chunk
-4``, 2 trajectories per environment and call), so the simulator compiled there is
-reused; ``speed_std=0`` makes every walking speed 1 m/s, so that the person's motion
+The closed-loop runs use the two small environments of ``tests/fixtures.py`` (here with
+object names) with its static settings (``FAST``: ``--set max_time=60 --chunk
+4``, 2 trajectories per environment and call), so the simulator compiled for the
+closed-loop tests is reused; ``speed_std=0`` makes every walking speed 1 m/s, so that the person's motion
 in the corridor is known exactly. The worked example of docs/own-data.md
 (``examples/own_home``) compiles once more.
 """
@@ -21,8 +21,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_evaluate import FAST, read_csv  # noqa: I001  (tests/ is on sys.path)
-from test_sim import WAYPOINTS, corridor_env, flat_env
 
 from jaxplace.base.errors import InputError, Where
 from jaxplace.cli import main as cli_main
@@ -34,12 +32,13 @@ from jaxplace.evaluation.report import output_files
 from jaxplace.formats import activity_log
 from jaxplace.formats import trajectories as tf
 from jaxplace.sim.policies import APPROACHES
+from tests.fixtures import FAST, ROOT, WAYPOINTS, corridor_env, flat_env, read_csv
 
-EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "own_home"
+EXAMPLES = ROOT / "examples" / "own_home"
 SETTINGS = {"max_time": 60.0, "speed_std": 0.0}
 RUN = [*FAST, "--set", "speed_std=0"]
 NAMES = {"corridor": ("bed", "sofa", "chair", "cup", "toilet"), "flat": ("bed", "table", "fridge", "cup")}
-COLS = (1, 13, 7, 19, 22)  # corridor object columns (row 1), test_sim.CORRIDOR_COLS
+COLS = (1, 13, 7, 19, 22)  # corridor object columns (row 1), fixtures.CORRIDOR_COLS
 R, DT = 0.25, 0.1
 
 #: The test trajectories, by name; corridor 0 and 2 are computed by hand below.
