@@ -339,13 +339,20 @@ def test_the_sweep_page_shows_the_example_config():
     assert ["\n".join(b.lines) + "\n" for b in yaml] == [(ROOT / "examples" / "sweep.yaml").read_text()]
 
 
-@pytest.mark.parametrize("page", PAGES, ids=lambda p: str(p.relative_to(ROOT)))
+#: The pages that show commands (the others are checked by the guard test above only).
+RUN_PAGES = [p for p in PAGES if page_commands(p)[0]]
+
+
+def test_the_pages_that_show_commands_are_found():
+    names = {str(p.relative_to(ROOT)) for p in RUN_PAGES}
+    assert {"README.md", "docs/tuning.md", "docs/own-data.md", "docs/sweeps.md", "docs/table1.md"} <= names
+
+
+@pytest.mark.parametrize("page", RUN_PAGES, ids=lambda p: str(p.relative_to(ROOT)))
 def test_the_commands_of_a_page_run_as_written(page, tmp_path, capsys, monkeypatch):
     from jaxplace.cli import main
 
     commands, _ = page_commands(page)
-    if not commands:
-        pytest.skip("no commands on this page")
     prepare_folder(tmp_path)
     monkeypatch.chdir(tmp_path)
     timings = []
