@@ -2,12 +2,17 @@
 
 Lines starting with ``#`` and blank lines are skipped; the first remaining line is
 the header; a row with more fields than the header is an error naming its line.
+Every CSV text jaxplace reads goes through ``csv_rows``: what the ``csv`` module
+refuses (a field longer than ``csv.field_size_limit()``, 128 KiB by default, a NUL
+byte, a torn quote) is an ``InputError`` naming the file and the line, never a
+``csv.Error``.
 """
 
 from __future__ import annotations
 
 import csv
 import io
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import NamedTuple
 
@@ -23,16 +28,36 @@ class Rows(NamedTuple):
     rows: list[tuple[int, dict]]  # (line number, {column: value stripped}); short rows padded with ""
 
 
+def csv_rows(lines: Iterable[str], file: str = "<csv>", numbers: list[int] | None = None) -> Iterator[tuple[int, list]]:
+    """The rows of CSV ``lines`` (``csv.reader``), each with the 1-based number of the
+    line it begins on (``numbers[i]``: the number of ``lines[i]`` where given); what
+    ``csv`` refuses is an ``InputError`` naming the file and the line (module doc)."""
+    reader = csv.reader(lines)
+    start = 1
+    while True:
+        try:
+            row = next(reader)
+        except StopIteration:
+            return
+        except csv.Error as e:
+            at = reader.line_num if reader.line_num else 1
+            at = numbers[at - 1] if numbers is not None and at <= len(numbers) else at
+            limit = csv.field_size_limit()
+            msg = f"a field longer than {limit:,} characters" if "field limit" in str(e) else f"not CSV ({e})"
+            raise InputError(msg, file=file, line=at) from None
+        yield (numbers[start - 1] if numbers is not None else start), row
+        start = reader.line_num + 1
+
+
 def parse_rows(text: str, file: str = "<csv>") -> Rows:
     """A table's text (module doc)."""
     lines = [(i + 1, ln) for i, ln in enumerate(text.splitlines()) if ln.strip() and not ln.lstrip().startswith("#")]
     if not lines:
         raise InputError("no header line", file=file)
-    reader = csv.reader(io.StringIO("\n".join(ln for _, ln in lines)))
-    rows = list(reader)
-    header = [h.strip() for h in rows[0]]
+    rows = list(csv_rows(io.StringIO("\n".join(ln for _, ln in lines)), file, [n for n, _ in lines]))
+    header = [h.strip() for h in rows[0][1]]
     out = []
-    for (lineno, _), row in zip(lines[1:], rows[1:]):
+    for lineno, row in rows[1:]:
         if len(row) > len(header):
             raise InputError(f"{len(row)} fields, header has {len(header)}", file=file, line=lineno)
         out.append((lineno, {h: (row[i].strip() if i < len(row) else "") for i, h in enumerate(header)}))
@@ -44,4 +69,4 @@ def read_rows(path: Path) -> list[tuple[int, dict]]:
     return parse_rows(read_text(path), str(path)).rows
 
 
-__all__ = ["Rows", "parse_rows", "read_rows"]
+__all__ = ["Rows", "csv_rows", "parse_rows", "read_rows"]

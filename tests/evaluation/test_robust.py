@@ -302,3 +302,43 @@ def test_plan_chunks_are_sized_from_the_free_memory_of_the_device(monkeypatch):
     assert planning.chunk_budget() == 100 * 1024**2
     monkeypatch.setattr(planning, "device_free_bytes", lambda device=None: 64 * 1024**3)
     assert planning.chunk_budget() == planning.CHUNK_BYTES
+
+
+# --------------------------------------------------------------------------- CSV tables
+
+BIG_FIELD = "x" * (1024 * 1024)  # 1 MiB: past the csv module's field limit
+
+
+def test_convert_log_with_a_1_mib_field(tmp_path, capsys):
+    log = tmp_path / "log.csv"
+    log.write_text(f"# a comment\nstart,end,object\n0,10,bed\n12,15,{BIG_FIELD}\n")
+    env = _env_file(tmp_path, json.dumps(ENV))
+    out = tmp_path / "traj.json"
+    assert main(["convert-log", str(log), "--env", str(env), "--out", str(out)]) == 2
+    line = one_line_error(capsys, f"{log}: line 4: ", "longer than")
+    assert len(line) < 300
+    assert not out.exists()
+
+
+def test_evaluate_trajectory_csv_with_a_1_mib_field(tmp_path, capsys, no_simulation):
+    traj = tmp_path / "traj.csv"
+    traj.write_text(f"trajectory,object,dwell_s\n0,bed,1\n0,{BIG_FIELD},2\n")
+    env = _env_file(tmp_path, json.dumps(ENV))
+    out = tmp_path / "out"
+    assert main(["evaluate", "--envs", str(env), "--trajectories", str(traj), "--quiet", "--out", str(out)]) == 2
+    one_line_error(capsys, f"{traj}: line 3: ", "longer than")
+    assert not out.exists()
+
+
+def test_floor_plan_tables_with_a_1_mib_field(tmp_path):
+    from jaxplace.formats import floorplan
+
+    (tmp_path / "px.csv").write_text("sensor_id,x,y\n1,2,3\n")
+    (tmp_path / "map.csv").write_text(f"sensor_id,room,object,class,reason\n1,kitchen,{BIG_FIELD},cup,\n")
+    with pytest.raises(InputError, match="longer than") as e:
+        floorplan.read_sensor_table(tmp_path / "px.csv", tmp_path / "map.csv")
+    assert e.value.file == str(tmp_path / "map.csv") and e.value.line == 2
+    (tmp_path / "doors.csv").write_text(f'x0,y0,x1,y1\n\n\n"{BIG_FIELD}",0,1,1\n')
+    with pytest.raises(InputError, match="longer than") as e:
+        floorplan.read_boxes(tmp_path / "doors.csv", "--doorways")
+    assert e.value.line == 4

@@ -4,7 +4,6 @@
 
 from __future__ import annotations
 
-import csv
 import json
 import os
 from pathlib import Path
@@ -15,6 +14,7 @@ from jaxplace.evaluation.sweep.config import RESULTS_CSV, RESULTS_JSON, STATE_FI
 from jaxplace.evaluation.sweep.report import csv_header, csv_text, format_value
 from jaxplace.formats import jsonio
 from jaxplace.formats.files import check_output_dir, write_file
+from jaxplace.formats.tables import csv_rows
 from jaxplace.sim.metrics import METRICS
 
 
@@ -87,8 +87,8 @@ def _finished(cfg: Config, path: Path, out) -> tuple[frozenset, int]:
     if not lines:
         return frozenset(), 0
     try:
-        rows = list(csv.reader(line.decode() for line in lines))
-    except (UnicodeDecodeError, csv.Error):
+        rows = [row for _, row in csv_rows((line.decode() for line in lines), str(path))]
+    except (UnicodeDecodeError, InputError):
         raise _out_error(out, f"{RESULTS_CSV} is not a sweep's table; give a new folder") from None
     if rows[0] != header:
         raise _out_error(out, f"{RESULTS_CSV} has other columns than this sweep writes; give a new folder")

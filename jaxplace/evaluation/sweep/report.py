@@ -14,6 +14,7 @@ import numpy as np
 
 from jaxplace.evaluation import provenance
 from jaxplace.evaluation.sweep.config import RESULTS_CSV, Config, kind
+from jaxplace.formats.tables import csv_rows
 from jaxplace.sim.metrics import METRICS
 from jaxplace.sim.settings import SETTINGS
 
@@ -77,7 +78,7 @@ def read_results(out, cfg: Config | None = None) -> Table:
     """``DIR/results.csv`` as a ``Table`` (its combinations in the file's order)."""
     path = Path(out) / RESULTS_CSV
     with open(path, newline="") as f:
-        rows = list(csv.reader(f))
+        rows = [row for _, row in csv_rows(f, str(path))]
     header, body = rows[0], rows[1:]
     a_col = header.index("approach")
     keys = tuple(header[:a_col])
