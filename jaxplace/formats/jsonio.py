@@ -83,7 +83,10 @@ def read_json(path) -> object:
 
 
 def describe(x) -> str:
-    """A short rendering of a JSON value for an error message."""
+    """A short rendering of a JSON value for an error message (a huge integer by its
+    number of digits: Python refuses to write one of more than 4300)."""
+    if isinstance(x, int) and not isinstance(x, bool) and x.bit_length() > 190:
+        return f"an integer of about {int(x.bit_length() * math.log10(2)) + 1} digits"
     try:
         text = json.dumps(x)
     except (TypeError, ValueError):
@@ -148,7 +151,10 @@ def number(
     ends where said). Returns an ``int`` for ``integer``."""
     if isinstance(x, bool) or not isinstance(x, (int, float)):
         raise where.error(f"must be a number, got {describe(x)}")
-    v = float(x)
+    try:
+        v = float(x)
+    except OverflowError:  # an int past float64's range (a YAML document's 10**400)
+        raise where.error(f"must be within float32's range (|x| <= {FLOAT32_MAX:.3g}), got {describe(x)}") from None
     if not math.isfinite(v):
         raise where.error(f"must be a finite number, got {describe(x)}")
     if abs(v) > FLOAT32_MAX:

@@ -342,3 +342,60 @@ def test_floor_plan_tables_with_a_1_mib_field(tmp_path):
     with pytest.raises(InputError, match="longer than") as e:
         floorplan.read_boxes(tmp_path / "doors.csv", "--doorways")
     assert e.value.line == 4
+
+
+# --------------------------------------------------------------------------- jaxplace sweep: configs
+
+HUGE = "1" + "0" * 400
+
+
+def _sweep_config(tmp_path: Path, text: str, name: str = "sweep.yaml") -> Path:
+    _env_file(tmp_path, json.dumps(ENV))
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def sweep_refused(tmp_path: Path, config: Path, capsys, *words) -> str:
+    out = tmp_path / "out"
+    assert main(["sweep", str(config), "--out", str(out), "--quiet"]) == 2
+    line = one_line_error(capsys, str(config), *words)
+    assert len(line) < 300  # no 400-digit number in the message
+    assert not out.exists()
+    return line
+
+
+def test_evaluate_set_400_digit_integer(tmp_path, capsys, no_simulation):
+    p = _env_file(tmp_path, json.dumps(ENV))
+    out = tmp_path / "out"
+    assert main(["evaluate", "--envs", str(p), "--quiet", "--out", str(out), "--set", f"robot_speed={HUGE}"]) == 2
+    line = one_line_error(capsys, "--set robot_speed")
+    assert len(line) < 300 and not out.exists()
+
+
+@pytest.mark.parametrize(
+    "text, field",
+    [
+        (f"grid: {{robot_speed: [0.5, {HUGE}]}}\nenvs: env.json\n", "grid.robot_speed[1]"),
+        (f"grid: {{robot_speed: [0.5]}}\nset: {{max_time: {HUGE}}}\nenvs: env.json\n", "set.max_time"),
+        (f"grid: {{n_max: [{HUGE}]}}\nenvs: env.json\n", "grid.n_max[0]"),
+        (f"grid: {{robot_speed: [0.5]}}\ntrajectories: {HUGE}\nenvs: env.json\n", "trajectories"),
+        (f"grid: {{robot_speed: [0.5]}}\nseed: -{HUGE}\nenvs: env.json\n", "seed"),
+    ],
+)
+def test_sweep_config_400_digit_integers(text, field, tmp_path, capsys):
+    sweep_refused(tmp_path, _sweep_config(tmp_path, text), capsys, f"field '{field}'")
+
+
+def test_sweep_config_5000_digit_integer(tmp_path, capsys):
+    config = _sweep_config(tmp_path, f"grid: {{robot_speed: [{'9' * 5000}]}}\nenvs: env.json\n")
+    sweep_refused(tmp_path, config, capsys, "field 'grid.robot_speed[0]'", "finite")
+
+
+def test_a_huge_integer_is_described_by_its_digits():
+    from jaxplace.base.errors import Where
+    from jaxplace.formats import jsonio
+
+    with pytest.raises(InputError, match="float32's range.*an integer of about 401 digits"):
+        jsonio.number(10**400, Where(field="x"))
+    assert jsonio.describe(10**5000) == "an integer of about 5001 digits"

@@ -85,7 +85,17 @@ def _yaml_loader():
     import yaml
 
     class Loader(yaml.SafeLoader):
-        """PyYAML's safe loader, reading ``1e-3`` as a float as YAML 1.2 does."""
+        """PyYAML's safe loader, reading ``1e-3`` as a float as YAML 1.2 does, and an
+        integer of more than ``jsonio.MAX_INT_DIGITS`` digits as infinity, as the JSON
+        reader does (Python refuses to convert one of more than 4300 digits)."""
+
+        def construct_yaml_int(self, node):
+            text = self.construct_scalar(node)
+            if len(text.replace("_", "").lstrip("+-")) > jsonio.MAX_INT_DIGITS:
+                return float("-inf") if text.startswith("-") else float("inf")
+            return super().construct_yaml_int(node)
+
+    Loader.add_constructor("tag:yaml.org,2002:int", Loader.construct_yaml_int)
 
     Loader.add_implicit_resolver(
         "tag:yaml.org,2002:float",
