@@ -399,3 +399,46 @@ def test_a_huge_integer_is_described_by_its_digits():
     with pytest.raises(InputError, match="float32's range.*an integer of about 401 digits"):
         jsonio.number(10**400, Where(field="x"))
     assert jsonio.describe(10**5000) == "an integer of about 5001 digits"
+
+
+def _laughs(levels: int = 9) -> str:
+    """A billion laughs: ``levels`` anchors, each a list of nine aliases of the last."""
+    lines = ['l0: &l0 ["lol","lol","lol","lol","lol","lol","lol","lol","lol"]']
+    lines += [f"l{i}: &l{i} [{','.join([f'*l{i - 1}'] * 9)}]" for i in range(1, levels + 1)]
+    return "\n".join(lines)
+
+
+def _run_isolated(argvs: list, timeout: float = 60) -> tuple[list, list[str]]:
+    """``main(argv)`` for each of ``argvs`` in one subprocess (``HANG_SCRIPT``): a hang
+    fails the test instead of stalling the suite. Each case's exit status and seconds,
+    and the lines of stderr."""
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    env.setdefault("JAX_PLATFORMS", "cpu")
+    proc = subprocess.run(
+        [sys.executable, "-c", HANG_SCRIPT, json.dumps(argvs)], capture_output=True, text=True, env=env, timeout=timeout
+    )
+    assert proc.returncode == 0, proc.stderr
+    return json.loads(proc.stdout.splitlines()[-1]), proc.stderr.splitlines()
+
+
+def test_sweep_config_yaml_aliases_are_refused(tmp_path):
+    """A billion laughs used to hang (its expansion written into an error message);
+    aliases and anchors are refused as the parser meets them, naming the line."""
+    bomb = _laughs()
+    texts = {
+        "grid": f"bombs:\n  {bomb.replace(chr(10), chr(10) + '  ')}\ngrid: {{robot_speed: *l9}}\nenvs: env.json\n",
+        "top-level list": f"- {bomb.replace(chr(10), chr(10) + '  ')}\n- *l9\n",
+        "anchor only": "grid: {robot_speed: &speeds [0.5, 1.0]}\nenvs: env.json\n",
+    }
+    warm = _sweep_config(tmp_path, "- 1\n", "warm.yaml")  # imports the sweep and YAML modules: not timed
+    argvs = [["sweep", str(warm), "--out", str(tmp_path / "out"), "--quiet"]]
+    for name, text in texts.items():
+        config = _sweep_config(tmp_path, text, name.replace(" ", "_") + ".yaml")
+        argvs.append(["sweep", str(config), "--out", str(tmp_path / "out"), "--quiet"])
+    results, errors = _run_isolated(argvs)
+    assert [rc for rc, _ in results] == [2, 2, 2, 2] and len(errors) == 4, errors
+    argvs, results, errors = argvs[1:], results[1:], errors[1:]
+    assert all(seconds < 0.5 for _, seconds in results), results
+    for argv, line, err in zip(argvs, [2, 1, 1], errors):
+        assert err.startswith(f"jaxplace: error: {argv[1]}: invalid YAML at line {line} ") and "not allowed" in err, err
+    assert not (tmp_path / "out").exists()

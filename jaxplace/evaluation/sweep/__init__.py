@@ -1,7 +1,8 @@
 """``jaxplace sweep CONFIG --out DIR``: the closed-loop evaluation over a grid of settings,
 batched, resumable.
 
-**The config** (YAML, read with a safe loader, or JSON; ``load_config``)::
+**The config** (YAML, read with a safe loader that refuses anchors and aliases, or
+JSON; ``load_config``)::
 
     grid:                    # every combination of these values is run
       robot_speed: [0.5, 1.0]

@@ -87,7 +87,22 @@ def _yaml_loader():
     class Loader(yaml.SafeLoader):
         """PyYAML's safe loader, reading ``1e-3`` as a float as YAML 1.2 does, and an
         integer of more than ``jsonio.MAX_INT_DIGITS`` digits as infinity, as the JSON
-        reader does (Python refuses to convert one of more than 4300 digits)."""
+        reader does (Python refuses to convert one of more than 4300 digits). Anchors
+        and aliases (``&name``, ``*name``, hence ``<<`` merges) are refused where the
+        parser meets them: a few lines of aliases of aliases ("billion laughs") stand
+        for a document of a billion values, which any walk over it would take hours on."""
+
+        def compose_node(self, parent, index):
+            event = self.peek_event()
+            if isinstance(event, yaml.AliasEvent):
+                what = f"alias *{event.anchor}"
+            elif getattr(event, "anchor", None) is not None:
+                what = f"anchor &{event.anchor}"
+            else:
+                return super().compose_node(parent, index)
+            raise yaml.composer.ComposerError(
+                None, None, f"{what}: YAML anchors and aliases are not allowed in a sweep config", event.start_mark
+            )
 
         def construct_yaml_int(self, node):
             text = self.construct_scalar(node)
