@@ -14,6 +14,7 @@ import json
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -360,7 +361,7 @@ def sweep_refused(tmp_path: Path, config: Path, capsys, *words) -> str:
     out = tmp_path / "out"
     assert main(["sweep", str(config), "--out", str(out), "--quiet"]) == 2
     line = one_line_error(capsys, str(config), *words)
-    assert len(line) < 300  # no 400-digit number in the message
+    assert len(line) - len(str(config)) < 250  # no 400-digit number in the message
     assert not out.exists()
     return line
 
@@ -442,3 +443,32 @@ def test_sweep_config_yaml_aliases_are_refused(tmp_path):
     for argv, line, err in zip(argvs, [2, 1, 1], errors):
         assert err.startswith(f"jaxplace: error: {argv[1]}: invalid YAML at line {line} ") and "not allowed" in err, err
     assert not (tmp_path / "out").exists()
+
+
+def _grid(keys: list[str], n: int) -> str:
+    return "grid:\n" + "".join(f"  {k}: [{', '.join(str(0.1 * (i + 1))[:4] for i in range(n))}]\n" for k in keys)
+
+
+@pytest.mark.parametrize(
+    "text, figure",
+    [
+        (_grid(["robot_speed"], 2) + "trajectories: 10000000\nenvs: env.json\n", "20,000,000"),
+        # 100,000 combinations (the most a grid may have) of 540 trajectories (the default)
+        (
+            _grid(["robot_speed", "follow_distance", "eps_a", "alpha_t", "q_beta"], 10) + "envs: env.json\n",
+            "54,000,000",
+        ),
+    ],
+)
+def test_sweep_of_too_many_simulations_is_refused_before_any_work(text, figure, tmp_path, capsys, monkeypatch):
+    from jaxplace.evaluation.sweep import config as sweep_config
+    from jaxplace.sim import settings as settings_mod
+
+    def no_work(*a, **k):
+        raise AssertionError("the sweep's combinations were checked although it is too large")
+
+    monkeypatch.setattr(settings_mod, "protocol", no_work)
+    t = time.perf_counter()
+    line = sweep_refused(tmp_path, _sweep_config(tmp_path, text), capsys, "field 'trajectories'", figure)
+    assert time.perf_counter() - t < 5
+    assert f"at most {sweep_config.MAX_SIMULATIONS:,}" in line and "MAX_SIMULATIONS" in line

@@ -49,13 +49,15 @@ left half written by a kill (or a combination with only some of its rows) is
 discarded and recomputed. A different config (or different environment files) into a
 folder that holds another sweep is refused, as is a folder holding anything else.
 Bad input is an ``InputError`` naming the config file and the key, raised before
-anything is written.
+anything is written; so is a sweep of more than ``MAX_COMBINATIONS`` combinations or
+``MAX_SIMULATIONS`` simulations (``trajectories`` x combinations).
 """
 
 from jaxplace.evaluation.sweep.config import (
     CONFIG_KEYS,
     MAX_COMBINATIONS,
     MAX_CONFIG_BYTES,
+    MAX_SIMULATIONS,
     Config,
     combinations,
     kind,
@@ -79,6 +81,7 @@ __all__ = [
     "CONFIG_KEYS",
     "DEFAULT_CHUNK",
     "MAX_COMBINATIONS",
+    "MAX_SIMULATIONS",
     "MAX_CONFIG_BYTES",
     "RESULTS_CSV",
     "RESULTS_JSON",

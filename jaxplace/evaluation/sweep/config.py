@@ -33,6 +33,13 @@ MAX_CONFIG_BYTES = 1024 * 1024
 MAX_COMBINATIONS = 100_000
 
 
+#: Most simulations of one sweep: ``trajectories`` x combinations of the grid, each
+#: run for every approach (``evaluate --trajectories`` has the same bound,
+#: ``cli.args.MAX_TRAJECTORIES``). A larger sweep is refused before any work; split
+#: it into sweeps of fewer trajectories or fewer values.
+MAX_SIMULATIONS = 10_000_000
+
+
 #: The files a sweep writes into its folder (besides one ``<metric>.png`` per metric).
 STATE_FILE = "sweep.json"
 RESULTS_CSV = "results.csv"
@@ -280,8 +287,18 @@ def load_config(path) -> Config:
     traj = obj.get("trajectories", DEFAULT_TRAJECTORIES)
     if traj != "real":
         traj = jsonio.number(traj, where.at("trajectories"), low=1, high=10**7, integer=True)
+        if traj * n_comb > MAX_SIMULATIONS:
+            raise where.at("trajectories").error(
+                f"{traj:,} trajectories x {n_comb:,} combinations = {traj * n_comb:,} simulations; at most "
+                f"{MAX_SIMULATIONS:,} per sweep (sweep.config.MAX_SIMULATIONS): lower 'trajectories' or the "
+                "number of values in 'grid', or split the sweep"
+            )
     seed = jsonio.number(obj.get("seed", 0), where.at("seed"), low=0, high=2**32 - 1, integer=True)
     approaches = _approaches(obj.get("approaches"), where.at("approaches"))
+    try:
+        inputs.check_work(traj, approaches)
+    except InputError as e:
+        raise where.at("trajectories").error(e.message) from None
     dynamics = _dynamics(obj.get("dynamics"), where.at("dynamics"))
     interaction = obj.get("interaction")
     if interaction is not None and interaction not in INTERACTIONS:
@@ -317,4 +334,4 @@ def describe_combo(combo: dict) -> str:
     return ", ".join(f"{k}={v}" for k, v in combo.items())
 
 
-__all__ = ["CONFIG_KEYS", "RESULTS_CSV", "RESULTS_JSON", "STATE_FILE", "MAX_COMBINATIONS", "MAX_CONFIG_BYTES", "Config", "combinations", "describe_combo", "kind", "load_config", "read_config"]
+__all__ = ["CONFIG_KEYS", "RESULTS_CSV", "RESULTS_JSON", "STATE_FILE", "MAX_COMBINATIONS", "MAX_CONFIG_BYTES", "MAX_SIMULATIONS", "Config", "combinations", "describe_combo", "kind", "load_config", "read_config"]
