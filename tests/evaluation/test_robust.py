@@ -14,6 +14,7 @@ import json
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -302,3 +303,172 @@ def test_plan_chunks_are_sized_from_the_free_memory_of_the_device(monkeypatch):
     assert planning.chunk_budget() == 100 * 1024**2
     monkeypatch.setattr(planning, "device_free_bytes", lambda device=None: 64 * 1024**3)
     assert planning.chunk_budget() == planning.CHUNK_BYTES
+
+
+# --------------------------------------------------------------------------- CSV tables
+
+BIG_FIELD = "x" * (1024 * 1024)  # 1 MiB: past the csv module's field limit
+
+
+def test_convert_log_with_a_1_mib_field(tmp_path, capsys):
+    log = tmp_path / "log.csv"
+    log.write_text(f"# a comment\nstart,end,object\n0,10,bed\n12,15,{BIG_FIELD}\n")
+    env = _env_file(tmp_path, json.dumps(ENV))
+    out = tmp_path / "traj.json"
+    assert main(["convert-log", str(log), "--env", str(env), "--out", str(out)]) == 2
+    line = one_line_error(capsys, f"{log}: line 4: ", "longer than")
+    assert len(line) < 300
+    assert not out.exists()
+
+
+def test_evaluate_trajectory_csv_with_a_1_mib_field(tmp_path, capsys, no_simulation):
+    traj = tmp_path / "traj.csv"
+    traj.write_text(f"trajectory,object,dwell_s\n0,bed,1\n0,{BIG_FIELD},2\n")
+    env = _env_file(tmp_path, json.dumps(ENV))
+    out = tmp_path / "out"
+    assert main(["evaluate", "--envs", str(env), "--trajectories", str(traj), "--quiet", "--out", str(out)]) == 2
+    one_line_error(capsys, f"{traj}: line 3: ", "longer than")
+    assert not out.exists()
+
+
+def test_floor_plan_tables_with_a_1_mib_field(tmp_path):
+    from jaxplace.formats import floorplan
+
+    (tmp_path / "px.csv").write_text("sensor_id,x,y\n1,2,3\n")
+    (tmp_path / "map.csv").write_text(f"sensor_id,room,object,class,reason\n1,kitchen,{BIG_FIELD},cup,\n")
+    with pytest.raises(InputError, match="longer than") as e:
+        floorplan.read_sensor_table(tmp_path / "px.csv", tmp_path / "map.csv")
+    assert e.value.file == str(tmp_path / "map.csv") and e.value.line == 2
+    (tmp_path / "doors.csv").write_text(f'x0,y0,x1,y1\n\n\n"{BIG_FIELD}",0,1,1\n')
+    with pytest.raises(InputError, match="longer than") as e:
+        floorplan.read_boxes(tmp_path / "doors.csv", "--doorways")
+    assert e.value.line == 4
+
+
+# --------------------------------------------------------------------------- jaxplace sweep: configs
+
+HUGE = "1" + "0" * 400
+
+
+def _sweep_config(tmp_path: Path, text: str, name: str = "sweep.yaml") -> Path:
+    _env_file(tmp_path, json.dumps(ENV))
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def sweep_refused(tmp_path: Path, config: Path, capsys, *words) -> str:
+    out = tmp_path / "out"
+    assert main(["sweep", str(config), "--out", str(out), "--quiet"]) == 2
+    line = one_line_error(capsys, str(config), *words)
+    assert len(line) - len(str(config)) < 250  # no 400-digit number in the message
+    assert not out.exists()
+    return line
+
+
+def test_evaluate_set_400_digit_integer(tmp_path, capsys, no_simulation):
+    p = _env_file(tmp_path, json.dumps(ENV))
+    out = tmp_path / "out"
+    assert main(["evaluate", "--envs", str(p), "--quiet", "--out", str(out), "--set", f"robot_speed={HUGE}"]) == 2
+    line = one_line_error(capsys, "--set robot_speed")
+    assert len(line) < 300 and not out.exists()
+
+
+@pytest.mark.parametrize(
+    "text, field",
+    [
+        (f"grid: {{robot_speed: [0.5, {HUGE}]}}\nenvs: env.json\n", "grid.robot_speed[1]"),
+        (f"grid: {{robot_speed: [0.5]}}\nset: {{max_time: {HUGE}}}\nenvs: env.json\n", "set.max_time"),
+        (f"grid: {{n_max: [{HUGE}]}}\nenvs: env.json\n", "grid.n_max[0]"),
+        (f"grid: {{robot_speed: [0.5]}}\ntrajectories: {HUGE}\nenvs: env.json\n", "trajectories"),
+        (f"grid: {{robot_speed: [0.5]}}\nseed: -{HUGE}\nenvs: env.json\n", "seed"),
+    ],
+)
+def test_sweep_config_400_digit_integers(text, field, tmp_path, capsys):
+    sweep_refused(tmp_path, _sweep_config(tmp_path, text), capsys, f"field '{field}'")
+
+
+def test_sweep_config_5000_digit_integer(tmp_path, capsys):
+    config = _sweep_config(tmp_path, f"grid: {{robot_speed: [{'9' * 5000}]}}\nenvs: env.json\n")
+    sweep_refused(tmp_path, config, capsys, "field 'grid.robot_speed[0]'", "finite")
+
+
+def test_a_huge_integer_is_described_by_its_digits():
+    from jaxplace.base.errors import Where
+    from jaxplace.formats import jsonio
+
+    with pytest.raises(InputError, match="float32's range.*an integer of about 401 digits"):
+        jsonio.number(10**400, Where(field="x"))
+    assert jsonio.describe(10**5000) == "an integer of about 5001 digits"
+
+
+def _laughs(levels: int = 9) -> str:
+    """A billion laughs: ``levels`` anchors, each a list of nine aliases of the last."""
+    lines = ['l0: &l0 ["lol","lol","lol","lol","lol","lol","lol","lol","lol"]']
+    lines += [f"l{i}: &l{i} [{','.join([f'*l{i - 1}'] * 9)}]" for i in range(1, levels + 1)]
+    return "\n".join(lines)
+
+
+def _run_isolated(argvs: list, timeout: float = 60) -> tuple[list, list[str]]:
+    """``main(argv)`` for each of ``argvs`` in one subprocess (``HANG_SCRIPT``): a hang
+    fails the test instead of stalling the suite. Each case's exit status and seconds,
+    and the lines of stderr."""
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    env.setdefault("JAX_PLATFORMS", "cpu")
+    proc = subprocess.run(
+        [sys.executable, "-c", HANG_SCRIPT, json.dumps(argvs)], capture_output=True, text=True, env=env, timeout=timeout
+    )
+    assert proc.returncode == 0, proc.stderr
+    return json.loads(proc.stdout.splitlines()[-1]), proc.stderr.splitlines()
+
+
+def test_sweep_config_yaml_aliases_are_refused(tmp_path):
+    """A billion laughs used to hang (its expansion written into an error message);
+    aliases and anchors are refused as the parser meets them, naming the line."""
+    bomb = _laughs()
+    texts = {
+        "grid": f"bombs:\n  {bomb.replace(chr(10), chr(10) + '  ')}\ngrid: {{robot_speed: *l9}}\nenvs: env.json\n",
+        "top-level list": f"- {bomb.replace(chr(10), chr(10) + '  ')}\n- *l9\n",
+        "anchor only": "grid: {robot_speed: &speeds [0.5, 1.0]}\nenvs: env.json\n",
+    }
+    warm = _sweep_config(tmp_path, "- 1\n", "warm.yaml")  # imports the sweep and YAML modules: not timed
+    argvs = [["sweep", str(warm), "--out", str(tmp_path / "out"), "--quiet"]]
+    for name, text in texts.items():
+        config = _sweep_config(tmp_path, text, name.replace(" ", "_") + ".yaml")
+        argvs.append(["sweep", str(config), "--out", str(tmp_path / "out"), "--quiet"])
+    results, errors = _run_isolated(argvs)
+    assert [rc for rc, _ in results] == [2, 2, 2, 2] and len(errors) == 4, errors
+    argvs, results, errors = argvs[1:], results[1:], errors[1:]
+    assert all(seconds < 0.5 for _, seconds in results), results
+    for argv, line, err in zip(argvs, [2, 1, 1], errors):
+        assert err.startswith(f"jaxplace: error: {argv[1]}: invalid YAML at line {line} ") and "not allowed" in err, err
+    assert not (tmp_path / "out").exists()
+
+
+def _grid(keys: list[str], n: int) -> str:
+    return "grid:\n" + "".join(f"  {k}: [{', '.join(str(0.1 * (i + 1))[:4] for i in range(n))}]\n" for k in keys)
+
+
+@pytest.mark.parametrize(
+    "text, figure",
+    [
+        (_grid(["robot_speed"], 2) + "trajectories: 10000000\nenvs: env.json\n", "20,000,000"),
+        # 100,000 combinations (the most a grid may have) of 540 trajectories (the default)
+        (
+            _grid(["robot_speed", "follow_distance", "eps_a", "alpha_t", "q_beta"], 10) + "envs: env.json\n",
+            "54,000,000",
+        ),
+    ],
+)
+def test_sweep_of_too_many_simulations_is_refused_before_any_work(text, figure, tmp_path, capsys, monkeypatch):
+    from jaxplace.evaluation.sweep import config as sweep_config
+    from jaxplace.sim import settings as settings_mod
+
+    def no_work(*a, **k):
+        raise AssertionError("the sweep's combinations were checked although it is too large")
+
+    monkeypatch.setattr(settings_mod, "protocol", no_work)
+    t = time.perf_counter()
+    line = sweep_refused(tmp_path, _sweep_config(tmp_path, text), capsys, "field 'trajectories'", figure)
+    assert time.perf_counter() - t < 5
+    assert f"at most {sweep_config.MAX_SIMULATIONS:,}" in line and "MAX_SIMULATIONS" in line

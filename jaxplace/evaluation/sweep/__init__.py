@@ -1,7 +1,8 @@
 """``jaxplace sweep CONFIG --out DIR``: the closed-loop evaluation over a grid of settings,
 batched, resumable.
 
-**The config** (YAML, read with a safe loader, or JSON; ``load_config``)::
+**The config** (YAML, read with a safe loader that refuses anchors and aliases, or
+JSON; ``load_config``)::
 
     grid:                    # every combination of these values is run
       robot_speed: [0.5, 1.0]
@@ -48,13 +49,15 @@ left half written by a kill (or a combination with only some of its rows) is
 discarded and recomputed. A different config (or different environment files) into a
 folder that holds another sweep is refused, as is a folder holding anything else.
 Bad input is an ``InputError`` naming the config file and the key, raised before
-anything is written.
+anything is written; so is a sweep of more than ``MAX_COMBINATIONS`` combinations or
+``MAX_SIMULATIONS`` simulations (``trajectories`` x combinations).
 """
 
 from jaxplace.evaluation.sweep.config import (
     CONFIG_KEYS,
     MAX_COMBINATIONS,
     MAX_CONFIG_BYTES,
+    MAX_SIMULATIONS,
     Config,
     combinations,
     kind,
@@ -78,6 +81,7 @@ __all__ = [
     "CONFIG_KEYS",
     "DEFAULT_CHUNK",
     "MAX_COMBINATIONS",
+    "MAX_SIMULATIONS",
     "MAX_CONFIG_BYTES",
     "RESULTS_CSV",
     "RESULTS_JSON",
