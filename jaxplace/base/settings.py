@@ -35,6 +35,9 @@ N_MAX = 4
 MAX_N_MAX = 64
 #: Largest magnitude a float32 holds (every dynamic setting becomes a float32).
 FLOAT32_MAX = 3.4028234663852886e38
+#: Most trajectories one run simulates: ``evaluate --trajectories``, and a sweep's
+#: ``trajectories`` x combinations (below that, what fits the memory decides).
+MAX_TRAJECTORIES = 10_000_000
 
 KINDS = ("dynamic", "fields", "static", "host")
 #: The pytree (or static tuple) each group of settings forms.
@@ -282,6 +285,7 @@ __all__ = [
     "GROUPS",
     "KINDS",
     "MAX_N_MAX",
+    "MAX_TRAJECTORIES",
     "N_MAX",
     "PARAMS_KEYS",
     "SETTINGS",

@@ -11,10 +11,10 @@ from __future__ import annotations
 import argparse
 import math
 
+from jaxplace.base.settings import MAX_TRAJECTORIES
+
 #: Longest whole number a count flag reads (digits).
 MAX_DIGITS = 20
-#: Most trajectories one evaluation simulates (and, below that, what fits the memory).
-MAX_TRAJECTORIES = 10_000_000
 
 
 def _whole(text: str) -> int:

@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import NamedTuple
 
 from jaxplace.base.errors import InputError, Where
+from jaxplace.base.settings import MAX_TRAJECTORIES
 from jaxplace.evaluation import inputs
 from jaxplace.evaluation.pipeline import DEFAULT_TRAJECTORIES, INTERACTIONS
 from jaxplace.formats import jsonio
@@ -34,10 +35,10 @@ MAX_COMBINATIONS = 100_000
 
 
 #: Most simulations of one sweep: ``trajectories`` x combinations of the grid, each
-#: run for every approach (``evaluate --trajectories`` has the same bound,
-#: ``cli.args.MAX_TRAJECTORIES``). A larger sweep is refused before any work; split
-#: it into sweeps of fewer trajectories or fewer values.
-MAX_SIMULATIONS = 10_000_000
+#: run for every approach; the bound of ``evaluate --trajectories``
+#: (``base.settings.MAX_TRAJECTORIES``). A larger sweep is refused before any work;
+#: split it into sweeps of fewer trajectories or fewer values.
+MAX_SIMULATIONS = MAX_TRAJECTORIES
 
 
 #: The files a sweep writes into its folder (besides one ``<metric>.png`` per metric).
