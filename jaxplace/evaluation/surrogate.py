@@ -119,13 +119,42 @@ def mds(d: np.ndarray, dims: int) -> np.ndarray:
     return (vecs[:, order] * np.sqrt(lam)[None, :]).astype(np.float32)
 
 
+def tuning_candidates(we: EnvWorld, model: Model, size: int | None = None) -> Candidates:
+    """The candidate cells of one environment (``EnvWorld``) for tuning: those the
+    dominance rule keeps (``Pruning(hull=False)``: its cells hold the target for every
+    ``eps_d`` and every belief) in the component of the objects, padded to ``size``
+    (default: their count). A component without objects keeps a cell of its own (the
+    target of a robot stranded there); the person never enters it, so the relaxed
+    planner, whose travel costs embed the distances between candidates, leaves it out.
+    Raises ``ValueError`` if the objects are not all in one component."""
+    label = np.asarray(we.fields.label)
+    cells, valid = np.asarray(we.obj_cell), np.asarray(we.obj_valid)
+    labels = np.unique(label[cells[valid, 0], cells[valid, 1]])
+    if len(labels) > 1:
+        raise ValueError("tune: the objects are in more than one component of the free space")
+    c = prune(scene(we), we.fields, model, settings=Pruning(hull=False))
+    idx = np.asarray(c.index)
+    keep = idx >= 0
+    if len(labels) == 1:
+        keep &= label.reshape(-1)[np.maximum(idx, 0)] == labels[0]
+    n = int(keep.sum())
+    p = n if size is None else size
+    if n > p:
+        raise ValueError(f"tune: {n} candidate cells do not fit size={p}")
+    order = np.flatnonzero(keep)
+    index = np.full(p, -1, np.int32)
+    index[:n] = idx[order]
+    inv = np.zeros((c.inv_dist.shape[0], p), np.float32)
+    inv[:, :n] = np.asarray(c.inv_dist)[:, order]
+    return Candidates(jnp.asarray(index), c.obj, jnp.asarray(inv))
+
+
 def env_data(world: World, e: int, model: Model, *, num_candidates: int, dims: int) -> tuple[EnvData, EmbeddingInfo]:
-    """Environment ``e`` of ``world`` for tuning: candidates pruned by the dominance
-    rule only (``Pruning(hull=False)``: its cells hold the target for every ``eps_d``
-    and every belief), padded to ``num_candidates``, and their MDS embedding."""
+    """Environment ``e`` of ``world`` for tuning: its candidates (``tuning_candidates``)
+    padded to ``num_candidates``, and their MDS embedding."""
     we = env_world(world, e)
     sc = scene(we)
-    cand = prune(sc, we.fields, model, size=num_candidates, settings=Pruning(hull=False))
+    cand = tuning_candidates(we, model, num_candidates)
     k_all = np.asarray(we.obj_cell).shape[0]  # pad the helpable objects to K (stackable over envs)
     kh = int(cand.obj.shape[0])
     cand = Candidates(
@@ -159,12 +188,11 @@ def env_data(world: World, e: int, model: Model, *, num_candidates: int, dims: i
 
 
 def candidate_count(world: World, model: Model, envs: Sequence[int]) -> int:
-    """The largest number of dominance-pruned candidates over ``envs``, rounded up to 32."""
+    """The largest number of tuning candidates (``tuning_candidates``) over ``envs``,
+    rounded up to 32."""
     most = 1
     for e in envs:
-        we = env_world(world, e)
-        c = prune(scene(we), we.fields, model, settings=Pruning(hull=False))
-        most = max(most, int((np.asarray(c.index) >= 0).sum()))
+        most = max(most, int((np.asarray(tuning_candidates(env_world(world, e), model).index) >= 0).sum()))
     return int(math.ceil(most / 32.0)) * 32
 
 
@@ -541,6 +569,7 @@ __all__ = [
     "build_streams",
     "candidate_count",
     "env_data",
+    "tuning_candidates",
     "exact_prediction",
     "exact_prediction_jit",
     "inputs_of",

@@ -472,3 +472,62 @@ def test_sweep_of_too_many_simulations_is_refused_before_any_work(text, figure, 
     line = sweep_refused(tmp_path, _sweep_config(tmp_path, text), capsys, "field 'trajectories'", figure)
     assert time.perf_counter() - t < 5
     assert f"at most {sweep_config.MAX_SIMULATIONS:,}" in line and "MAX_SIMULATIONS" in line
+
+
+# --------------------------------------------------------------------------- homes
+
+
+def flat_with_a_walled_in_cell():
+    """The flat of ``tests.fixtures`` two columns wider, with one free cell walled in
+    on its own at row 3, column 10 (a gap between furniture in a drawn floor plan)."""
+    from dataclasses import replace
+
+    from tests.fixtures import flat_env
+
+    env = flat_env()
+    free = np.zeros((8, 12), bool)
+    free[:, :10] = env.free
+    free[3, 10] = True
+    return replace(env, free=free, name="flat_gap")
+
+
+def test_tune_candidates_leave_out_a_walled_in_cell():
+    """A free cell of its own is kept by the dominance rule (no cell of its component
+    beats it) but no person walks there; ``tune`` stopped with a traceback on such a
+    home ("candidate cells in more than one component") where ``evaluate`` works. The
+    tuning candidates are those of the objects' component: the same as without the cell."""
+    from dataclasses import replace
+
+    from jaxplace.core.candidates import Pruning, prune
+    from jaxplace.core.planner import default_model
+    from jaxplace.evaluation import surrogate
+    from jaxplace.sim.world import build_world, env_world, scene
+    from tests.fixtures import WAYPOINTS, flat_env
+
+    model = default_model()
+    gap = replace(flat_with_a_walled_in_cell(), waypoints=WAYPOINTS[1])
+    plain = replace(flat_env(), waypoints=WAYPOINTS[1])
+    world, _ = build_world([plain, gap], shape=(8, 12))
+    walled = 3 * 12 + 10
+    assert walled in np.asarray(prune(scene(env_world(world, 1)), env_world(world, 1).fields, model,
+                                      settings=Pruning(hull=False)).index)  # fmt: skip
+    n = surrogate.candidate_count(world, model, [0, 1])
+    (a, _), (b, info) = (surrogate.env_data(world, e, model, num_candidates=n, dims=4) for e in (0, 1))
+    assert walled not in np.asarray(b.cand.index) and info.candidates > 0
+    np.testing.assert_array_equal(np.asarray(a.cand.index), np.asarray(b.cand.index))
+    np.testing.assert_array_equal(np.asarray(a.cand.inv_dist), np.asarray(b.cand.inv_dist))
+    np.testing.assert_array_equal(np.asarray(a.embed), np.asarray(b.embed))
+
+
+def test_tune_refuses_objects_in_two_components_in_one_line():
+    from dataclasses import replace
+
+    from jaxplace.core.planner import default_model
+    from jaxplace.evaluation import surrogate
+    from jaxplace.sim.world import build_world, env_world
+
+    env = flat_with_a_walled_in_cell()
+    env = replace(env, obj_cell=np.concatenate([env.obj_cell[:-1], [[3, 10]]]).astype(np.int32))
+    world, _ = build_world([env])
+    with pytest.raises(ValueError, match="more than one component"):
+        surrogate.tuning_candidates(env_world(world, 0), default_model())

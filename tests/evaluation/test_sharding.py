@@ -3,7 +3,9 @@ devices, and a run split over several processes, give exactly the results of one
 device and one process.
 
 The CPU is split into 4 host devices (``--xla_force_host_platform_device_count``),
-which must happen before JAX starts, so every run here is a subprocess.
+which must happen before JAX starts, so every run here is a subprocess; the runs a test
+compares share one where they can (`commands`), so that what they have in common
+compiles once.
 """
 
 from __future__ import annotations
@@ -25,7 +27,9 @@ ARGS = ["--trajectories", "7", "--seed", "2", "--set", "max_time=60", "--chunk",
 
 def env(devices: int = 4, **extra) -> dict:
     e = dict(os.environ)
-    e["XLA_FLAGS"] = f"{e.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count={devices}".strip()  # the run's flags (conftest.py) kept
+    e["XLA_FLAGS"] = (
+        f"{e.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count={devices}".strip()
+    )  # the run's flags (conftest.py) kept
     e["JAX_PLATFORMS"] = "cpu"
     e["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT), e.get("PYTHONPATH", "")) if p)
     e.update(extra)
@@ -37,24 +41,47 @@ def evaluate(envs: Path, out: Path, *flags, environ=None) -> subprocess.Complete
     return subprocess.run(cmd, env=environ or env(), capture_output=True, text=True, timeout=600)
 
 
+def commands(runs: list[list[str]]) -> subprocess.CompletedProcess:
+    """Several ``jaxplace`` commands, one after another, in one interpreter on the 4
+    host devices (``jaxplace.cli.main``, as the command line runs them): the programs
+    they share compile once. ``exits``: the commands' exit statuses."""
+    script = (
+        "import sys, json\n"
+        "from jaxplace.cli import main\n"
+        f"for argv in json.loads({json.dumps(runs)!r}):\n"
+        "    print('exit', main(argv), flush=True)\n"
+    )
+    return subprocess.run([sys.executable, "-c", script], env=env(), capture_output=True, text=True, timeout=600)
+
+
+def exits(r: subprocess.CompletedProcess) -> list[str]:
+    return [line.split()[1] for line in r.stdout.splitlines() if line.startswith("exit ")]
+
+
 @pytest.fixture(scope="module")
 def envs(tmp_path_factory) -> Path:
     return write_envs(tmp_path_factory.mktemp("envs"))
 
 
 @pytest.fixture(scope="module")
-def one_device(envs, tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("one") / "out"
-    r = evaluate(envs, out, "--devices", "1")
-    assert r.returncode == 0, r.stderr
-    return out
+def evaluations(envs, tmp_path_factory) -> dict[str, Path]:
+    """The evaluation on 1 device and on 3 of the 4 (one interpreter)."""
+    folder = tmp_path_factory.mktemp("evaluations")
+    outs = {d: folder / f"d{d}" for d in ("1", "3")}
+    runs = [["evaluate", "--envs", str(envs), "--out", str(o), *ARGS, "--devices", d] for d, o in outs.items()]
+    r = commands(runs)
+    assert r.returncode == 0 and exits(r) == ["0", "0"], r.stderr
+    return outs
 
 
-def test_sharded_evaluation_equals_one_device(envs, one_device, tmp_path):
+@pytest.fixture(scope="module")
+def one_device(evaluations) -> Path:
+    return evaluations["1"]
+
+
+def test_sharded_evaluation_equals_one_device(evaluations, one_device):
     """3 devices for 7 trajectories (a batch that does not divide: padded, unpadded)."""
-    out = tmp_path / "out"
-    r = evaluate(envs, out, "--devices", "3")
-    assert r.returncode == 0, r.stderr
+    out = evaluations["3"]
     for name in ("per_trajectory.csv", "table1.csv"):
         assert (out / name).read_text() == (one_device / name).read_text()
     record = json.loads((out / "table1.json").read_text())
@@ -77,13 +104,8 @@ def test_sharded_sweep_equals_one_device(envs, tmp_path):
             }
         )
     )
-    script = (
-        "import sys; from jaxplace.cli import main\n"
-        "for d in ('1', '3'):\n"
-        f"    assert main(['sweep', {str(config)!r}, '--out', {str(tmp_path)!r} + '/d' + d, '--devices', d, '--quiet']) == 0\n"
-    )
-    r = subprocess.run([sys.executable, "-c", script], env=env(), capture_output=True, text=True, timeout=600)
-    assert r.returncode == 0, r.stderr
+    r = commands([["sweep", str(config), "--out", str(tmp_path / f"d{d}"), "--devices", d, "--quiet"] for d in "13"])
+    assert r.returncode == 0 and exits(r) == ["0", "0"], r.stderr
     one, three = (tmp_path / "d1" / "results.csv").read_text(), (tmp_path / "d3" / "results.csv").read_text()
     assert one == three and one.count("\n") == 1 + 2 * 6
     assert len(json.loads((tmp_path / "d3" / "results.json").read_text())["devices"]) == 3
@@ -130,11 +152,6 @@ def test_process_slices_cover_every_item_once():
             assert max(sizes) - min(sizes) <= 1
 
 
-def plan(scenarios: Path, out: Path, *flags) -> subprocess.CompletedProcess:
-    cmd = [sys.executable, "-m", "jaxplace.cli", "plan", str(scenarios), "--out", str(out), *flags]
-    return subprocess.run(cmd, env=env(), capture_output=True, text=True, timeout=600)
-
-
 def test_sharded_plans_equal_one_device(tmp_path):
     """7 scenarios on 3 distinct maps over 3 devices (neither batch divides: padded,
     unpadded), against one device: the same results, in input order."""
@@ -158,20 +175,20 @@ def test_sharded_plans_equal_one_device(tmp_path):
     ]
     f = tmp_path / "scenarios.json"
     f.write_text(json.dumps({"scenarios": scenarios}))
-    one, three = tmp_path / "one.json", tmp_path / "three.json"
-    for out, n in ((one, "1"), (three, "3")):
-        r = plan(f, out, "--devices", n)
-        assert r.returncode == 0, r.stderr
+    one, three, five = tmp_path / "one.json", tmp_path / "three.json", tmp_path / "five.json"
+    r = commands(
+        [["plan", str(f), "--out", str(out), "--devices", n] for out, n in ((one, "1"), (three, "3"), (five, "5"))]
+    )
+    assert r.returncode == 0 and exits(r) == ["0", "0", "2"], r.stderr
     a, b = json.loads(one.read_text()), json.loads(three.read_text())
     assert len(a["devices"]) == 1 and len(b["devices"]) == 3
     assert a["results"] == b["results"]
     assert [r["valid"] for r in a["results"]] == [True] * 7
-    r = plan(f, tmp_path / "five.json", "--devices", "5")
-    assert r.returncode == 2 and "--devices" in r.stderr and not (tmp_path / "five.json").exists()
+    assert "--devices" in r.stderr and not five.exists()
 
 
 TUNE_SCRIPT = r"""
-import json, sys
+import json
 import jax, numpy as np
 from tests.fixtures import PROTO, envs_with_waypoints, make_traj
 from jaxplace.base import devices
@@ -188,42 +205,40 @@ traj = make_traj([
 ])
 model = default_model()
 n_cand = surrogate.candidate_count(world, model, [0, 1])
-n = int(sys.argv[1])
-mesh = devices.local_mesh(n)
-ss = surrogate.build_streams(PROTO, world, model, traj, 0, [0, 1], num_candidates=n_cand, dims=4, lanes=1,
-                             lane_multiple=n)
-inp = surrogate.inputs_of(ss, model)
-if n > 1:
-    inp = inp._replace(data=devices.shard(inp.data, mesh), stream=devices.shard(inp.stream, mesh))
 kind, n_max = "assistance", PROTO.static.n_max
 loss = lambda z, i: surrogate.objective(tune.decode(z), i, kind=kind, n_max=n_max).loss
 z0 = tune.encode({**tune.default_values(0.25), "eps_d": 0.8})
-value, grad = jax.jit(jax.value_and_grad(loss))(z0, inp)
-res = tune.fit(loss, inp, inp, z0, tune.FitSettings(steps=3, eval_every=1, patience=5))
-print(json.dumps({
-    "lanes": len(ss.env_index),
-    "sharding": str(inp.stream.active.sharding),
-    "loss": float(value),
-    "grad": {k: float(v) for k, v in grad.items()},
-    "train": [float(x) for x in res.history.train],
-    "best": tune.host_values(tune.decode(res.best)),
-}))
+out = {}
+for n in (1, 3):
+    mesh = devices.local_mesh(n)
+    ss = surrogate.build_streams(PROTO, world, model, traj, 0, [0, 1], num_candidates=n_cand, dims=4, lanes=1,
+                                 lane_multiple=n)
+    inp = surrogate.inputs_of(ss, model)
+    if n > 1:
+        inp = inp._replace(data=devices.shard(inp.data, mesh), stream=devices.shard(inp.stream, mesh))
+    value, grad = jax.jit(jax.value_and_grad(loss))(z0, inp)
+    res = tune.fit(loss, inp, inp, z0, tune.FitSettings(steps=3, eval_every=1, patience=5))
+    out[n] = {
+        "lanes": len(ss.env_index),
+        "sharding": str(inp.stream.active.sharding),
+        "loss": float(value),
+        "grad": {k: float(v) for k, v in grad.items()},
+        "train": [float(x) for x in res.history.train],
+        "best": tune.host_values(tune.decode(res.best)),
+    }
+print(json.dumps(out))
 """
 
 
 def test_sharded_tuning_equals_one_device():
     """Data-parallel gradients: the lanes sharded over 3 devices (2 lanes padded with an
     empty one) give the one-device loss, gradient and 3 Adam steps, to float32
-    rounding (the sums over lanes are reduced across devices in another order)."""
-    out = {}
-    for n in (1, 3):
-        environ = env()  # the repository on PYTHONPATH: the script imports tests.fixtures
-        r = subprocess.run(
-            [sys.executable, "-c", TUNE_SCRIPT, str(n)], env=environ, capture_output=True, text=True, timeout=600
-        )
-        assert r.returncode == 0, r.stderr
-        out[n] = json.loads(r.stdout.strip().splitlines()[-1])
-    one, three = out[1], out[3]
+    rounding (the sums over lanes are reduced across devices in another order). Both
+    in one interpreter (the repository on PYTHONPATH: the script imports tests.fixtures)."""
+    r = subprocess.run([sys.executable, "-c", TUNE_SCRIPT], env=env(), capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout.strip().splitlines()[-1])
+    one, three = out["1"], out["3"]
     assert one["lanes"] == 2 and three["lanes"] == 3
     assert one["loss"] == pytest.approx(three["loss"], rel=1e-6)
     for k, g in one["grad"].items():
