@@ -76,13 +76,35 @@ def read_bytes(path, *, max_bytes: int = DEFAULT_MAX_BYTES, field: str | None = 
     return data
 
 
-def read_text(path, *, max_bytes: int = DEFAULT_MAX_BYTES, field: str | None = None) -> str:
-    """``read_bytes`` decoded as UTF-8 (``InputError`` if it is not)."""
-    data = read_bytes(path, max_bytes=max_bytes, field=field)
+#: Byte-order marks of the encodings a text input may not be in, by name.
+_OTHER_BOMS = (
+    (b"\x00\x00\xfe\xff", "UTF-32"),
+    (b"\xff\xfe\x00\x00", "UTF-32"),
+    (b"\xfe\xff", "UTF-16"),
+    (b"\xff\xfe", "UTF-16"),
+)
+UTF8_BOM = b"\xef\xbb\xbf"
+
+
+def decode_text(data: bytes, file: str | None = None, field: str | None = None) -> str:
+    """The one decoding of every text input: UTF-8, with or without the byte-order
+    mark that spreadsheets and Windows editors write (dropped). ``InputError`` naming
+    the first byte that is not UTF-8, or the encoding whose mark the file starts with."""
+    if data.startswith(UTF8_BOM):
+        data = data[len(UTF8_BOM) :]
+    else:
+        for bom, name in _OTHER_BOMS:
+            if data.startswith(bom):
+                raise InputError(f"a {name} text file: save it as UTF-8", file=file, field=field)
     try:
         return data.decode("utf-8")
     except UnicodeDecodeError as e:
-        raise InputError(f"not a UTF-8 text file (byte {e.start})", file=str(path), field=field) from None
+        raise InputError(f"not a UTF-8 text file (byte {e.start})", file=file, field=field) from None
+
+
+def read_text(path, *, max_bytes: int = DEFAULT_MAX_BYTES, field: str | None = None) -> str:
+    """``read_bytes`` decoded by ``decode_text``."""
+    return decode_text(read_bytes(path, max_bytes=max_bytes, field=field), str(path), field)
 
 
 # --------------------------------------------------------------------------- output checks

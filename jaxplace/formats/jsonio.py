@@ -3,7 +3,8 @@ file, the item and the field (``errors.InputError``).
 
 One reader for every JSON input (environments, scenarios, trajectories, parameter
 files, sweep configurations): the file must be a regular file of at most
-``MAX_BYTES``, UTF-8, nested at most ``MAX_DEPTH`` deep. Numbers that JSON writes
+``MAX_BYTES``, UTF-8 (a byte-order mark is dropped: ``files.decode_text``), nested at
+most ``MAX_DEPTH`` deep, with no key twice in one object. Numbers that JSON writes
 but float32 programs cannot hold are read so that the check of their field can name
 it: ``NaN`` and ``Infinity`` become non-finite floats, and integers of more than
 ``MAX_INT_DIGITS`` digits (``10**400``, a 5000-digit number) become ``inf``.
@@ -19,7 +20,7 @@ import math
 
 from jaxplace.base.errors import InputError, Where
 from jaxplace.base.settings import FLOAT32_MAX, SETTINGS, check
-from jaxplace.formats.files import read_bytes
+from jaxplace.formats.files import read_text
 
 #: Largest JSON input file read (bytes).
 MAX_BYTES = 256 * 1024 * 1024
@@ -57,12 +58,32 @@ def _depth_ok(text: str, limit: int) -> bool:
     return True
 
 
+class _DuplicateKey(Exception):
+    pass
+
+
+def _object(pairs: list) -> dict:
+    out = dict(pairs)
+    if len(out) < len(pairs):
+        seen = set()
+        for k, _ in pairs:
+            if k in seen:
+                raise _DuplicateKey(k)
+            seen.add(k)
+    return out
+
+
 def loads(text: str, file: str | None = None) -> object:
-    """Parse JSON text (see the module doc for how numbers are read)."""
+    """Parse JSON text (see the module doc for how numbers are read; a key given twice
+    in one object is an error, not the last one silently kept)."""
+    if text.startswith("\ufeff"):
+        text = text[1:]
     if not _depth_ok(text, MAX_DEPTH):
         raise InputError(f"JSON nested more than {MAX_DEPTH} deep", file=file)
     try:
-        return json.loads(text, parse_int=_int, parse_constant=float)
+        return json.loads(text, parse_int=_int, parse_constant=float, object_pairs_hook=_object)
+    except _DuplicateKey as e:
+        raise InputError(f"key {describe(e.args[0])} appears twice in one JSON object", file=file) from None
     except json.JSONDecodeError as e:
         raise InputError(f"invalid JSON at line {e.lineno} column {e.colno}: {e.msg}", file=file) from None
     except RecursionError:
@@ -71,12 +92,7 @@ def loads(text: str, file: str | None = None) -> object:
 
 def read_json(path) -> object:
     """The JSON of a file (module doc). ``InputError`` naming the file otherwise."""
-    data = read_bytes(path, max_bytes=MAX_BYTES)
-    try:
-        text = data.decode("utf-8")
-    except UnicodeDecodeError as e:
-        raise InputError(f"not a UTF-8 text file (byte {e.start})", file=str(path)) from None
-    return loads(text, str(path))
+    return loads(read_text(path, max_bytes=MAX_BYTES), str(path))
 
 
 # --------------------------------------------------------------------------- values

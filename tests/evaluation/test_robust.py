@@ -531,3 +531,72 @@ def test_tune_refuses_objects_in_two_components_in_one_line():
     world, _ = build_world([env])
     with pytest.raises(ValueError, match="more than one component"):
         surrogate.tuning_candidates(env_world(world, 0), default_model())
+
+
+# --------------------------------------------------------------------------- encodings, duplicate keys
+
+BOM = b"\xef\xbb\xbf"
+NAMED = ENV | {"name": "flat", "objects": [o | {"name": o["class"]} for o in ENV["objects"]]}
+LOG = "start,end,object\n0,10,bed\n12,15,cup\n30,40,table\n"
+
+
+def test_a_byte_order_mark_is_read_by_every_text_reader(tmp_path, capsys):
+    """Spreadsheets and Windows editors start UTF-8 files with a byte-order mark: the
+    JSON, YAML and CSV readers read such a file as the same file without it."""
+    from jaxplace.evaluation.sweep import config as sweep_config
+    from jaxplace.formats import jsonio, tables
+
+    sweep = (ROOT / "examples" / "sweep.yaml").read_bytes()
+    for name, data, read in (
+        ("env.json", json.dumps(ENV).encode(), jsonio.read_json),
+        ("sweep.yaml", sweep, sweep_config.read_config),
+        ("table.csv", LOG.encode(), tables.read_rows),
+    ):
+        plain, marked = tmp_path / name, tmp_path / f"bom_{name}"
+        plain.write_bytes(data)
+        marked.write_bytes(BOM + data)
+        assert read(marked) == read(plain), name
+    outs = []
+    for prefix in (b"", BOM):
+        env = _env_file(tmp_path, prefix + json.dumps(NAMED).encode(), f"env{len(prefix)}.json")
+        log = _env_file(tmp_path, prefix + LOG.encode(), f"log{len(prefix)}.csv")
+        out = tmp_path / f"traj{len(prefix)}.json"
+        assert main(["convert-log", str(log), "--env", str(env), "--out", str(out)]) == 0, capsys.readouterr().err
+        outs.append(json.loads(out.read_text())["trajectories"])
+    assert outs[0] == outs[1]
+
+
+def test_a_utf16_file_is_refused_naming_its_encoding(tmp_path, capsys):
+    env = _env_file(tmp_path, json.dumps(ENV).encode("utf-16"))
+    out = tmp_path / "traj.json"
+    log = _env_file(tmp_path, LOG, "log.csv")
+    assert main(["convert-log", str(log), "--env", str(env), "--out", str(out)]) == 2
+    one_line_error(capsys, str(env), "UTF-16", "UTF-8")
+    assert not out.exists()
+
+
+DUPLICATES = {
+    "a top-level key": ('{"resolution": 0.25, ' + json.dumps(ENV)[1:], '"resolution"'),
+    "a key inside a list": (json.dumps(ENV).replace('"class": "bed"', '"class": "bed", "class": "cup"'), '"class"'),
+}
+
+
+@pytest.mark.parametrize("text,key", DUPLICATES.values(), ids=DUPLICATES.keys())
+def test_a_json_key_given_twice_is_an_error(text, key, tmp_path, capsys):
+    """JSON keeps the last of two equal keys without a word: a file edited by hand (two
+    ``resolution`` lines) would run with one of them silently."""
+    env = _env_file(tmp_path, text)
+    log = _env_file(tmp_path, LOG, "log.csv")
+    out = tmp_path / "traj.json"
+    assert main(["convert-log", str(log), "--env", str(env), "--out", str(out)]) == 2
+    one_line_error(capsys, str(env), key, "twice")
+    assert not out.exists()
+
+
+def test_a_yaml_key_given_twice_is_an_error(tmp_path, capsys):
+    config = tmp_path / "sweep.yaml"
+    config.write_text((ROOT / "examples" / "sweep.yaml").read_text() + "seed: 5\nseed: 6\n")
+    out = tmp_path / "out"
+    assert main(["sweep", str(config), "--out", str(out), "--quiet"]) == 2
+    one_line_error(capsys, str(config), "'seed'", "twice", "line")
+    assert not out.exists()

@@ -98,7 +98,8 @@ def _yaml_loader():
         reader does (Python refuses to convert one of more than 4300 digits). Anchors
         and aliases (``&name``, ``*name``, hence ``<<`` merges) are refused where the
         parser meets them: a few lines of aliases of aliases ("billion laughs") stand
-        for a document of a billion values, which any walk over it would take hours on."""
+        for a document of a billion values, which any walk over it would take hours on.
+        A key given twice in one mapping is an error, as in the JSON reader."""
 
         def compose_node(self, parent, index):
             event = self.peek_event()
@@ -111,6 +112,17 @@ def _yaml_loader():
             raise yaml.composer.ComposerError(
                 None, None, f"{what}: YAML anchors and aliases are not allowed in a sweep config", event.start_mark
             )
+
+        def construct_mapping(self, node, deep=False):
+            seen = set()
+            for key_node, _ in node.value:
+                key = self.construct_object(key_node, deep=True) if isinstance(key_node, yaml.ScalarNode) else None
+                if key is not None and key in seen:
+                    raise yaml.constructor.ConstructorError(
+                        None, None, f"key {key!r} appears twice in one mapping", key_node.start_mark
+                    )
+                seen.add(key)
+            return super().construct_mapping(node, deep)
 
         def construct_yaml_int(self, node):
             text = self.construct_scalar(node)
