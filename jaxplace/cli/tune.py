@@ -4,7 +4,8 @@ Writes, into ``--out`` (default ``tuned/``), as one set (``formats.files.write_f
 
 * ``params.json``: the tuned parameters under the keys of a scenario file's
   ``params`` (``jaxplace plan --params`` and ``jaxplace evaluate --params`` read it);
-* ``history.csv``: step, training and validation objective, seconds;
+* ``history.csv``: step, training and validation objective (the wall time per step is
+  in ``report.json``);
 * ``loss.png``: the loss curves;
 * ``report.json``: every setting and seed, the splits, the objectives and the exact
   closed-loop metrics (validation split; Table I on the held-out data, with paired
@@ -14,6 +15,13 @@ Bad input (an unknown objective, too few environments or trajectories for a spli
 nonsense flag value, an ``--out`` that cannot be written) prints one line naming the
 file or flag and exits with status 2 before anything is computed, leaving nothing
 behind. The pipeline is ``evaluation.tune.tune``.
+
+After each validation step the fit's state is written atomically to
+``OUT.checkpoint.npz`` (``evaluation.tune.checkpoint``), which is removed once the
+outputs are written. A killed run started again with ``--resume`` recomputes the data
+(the same from the seed) and continues the fit from its checkpoint, to the
+``params.json`` and ``history.csv`` of a run never stopped; a checkpoint of other
+settings is refused, and a command without ``--resume`` is refused while one exists.
 """
 
 from __future__ import annotations
@@ -102,6 +110,12 @@ def add_parser(subparsers):
     cli_args.add_dynamics(p, " of the exact closed-loop checks and Table I (the surrogate's soft robot is the same for both)")
     cli_args.add_devices(p, "the training and validation data (data-parallel gradients)")
     cli_args.add_out(p, DEFAULT_OUT)
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue a killed run from its checkpoint (OUT.checkpoint.npz, written after each validation "
+        "step), to the result of a run never stopped; without one, start from the beginning",
+    )
     cli_args.add_quiet(p)
     p.set_defaults(func=run)
     return p
@@ -132,13 +146,26 @@ def config_of(args):
 
 def run(args) -> int:
     """The ``tune`` command: returns the exit status (errors raise ``InputError``)."""
-    from jaxplace.evaluation.tune import OUTPUT_FILES, output_files, tune
-    from jaxplace.formats.files import check_output_dir, write_folder
+    from jaxplace.base.errors import InputError
+    from jaxplace.evaluation.tune import OUTPUT_FILES, checkpoint, output_files, tune
+    from jaxplace.formats.files import check_output_dir, check_output_file, read_bytes, write_file, write_folder
     from jaxplace.plots.tuning import loss_png
 
     bars = []
     check_output_dir(args.out, OUTPUT_FILES)
     config = config_of(args)
+    ckpt_path = checkpoint.path_for(args.out)
+    print_ = checkpoint.fingerprint(config)
+    resume = None
+    if os.path.lexists(ckpt_path):
+        if not args.resume:
+            raise InputError(
+                "the checkpoint of an earlier run that did not finish: --resume continues it (delete it to start again)",
+                file=ckpt_path,
+            )
+        resume = checkpoint.from_bytes(read_bytes(ckpt_path), print_, ckpt_path)
+    else:
+        check_output_file(ckpt_path)
     log = progress = None
     if not args.quiet:
 
@@ -158,13 +185,18 @@ def run(args) -> int:
                 post["validation"] = f"{val:.4f}"
             bars[0].set_postfix(post, refresh=False)
 
+    def save(state):
+        write_file(ckpt_path, checkpoint.to_bytes(state, print_))
+
     try:
-        res = tune(config, progress=progress, log=log)
+        res = tune(config, progress=progress, log=log, resume=resume, checkpoint=save)
     finally:
         for b in bars:
             b.close()
     files = output_files(res, loss_png(res.fit.history, res.fit.best_step))
     write_folder(args.out, files)
+    if os.path.lexists(ckpt_path):
+        os.remove(ckpt_path)  # the outputs are whole: the run is over
     if not args.quiet:
         print(res.table_markdown)
         print("tuned parameters: " + ", ".join(f"{k}={v:.4g}" for k, v in res.values.items()))

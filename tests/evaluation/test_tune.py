@@ -399,3 +399,74 @@ def test_tune_on_a_users_recorded_home(tmp_path, capsys):
     assert report["test"]["trajectories"] == len(json.loads(test.read_text())["trajectories"])
     assert report["test"]["environments"] == [json.loads(Path(env).read_text())["name"]]
     assert set(json.loads((out / "params.json").read_text())) == set(tune.TUNED)
+
+
+# --------------------------------------------------------------------------- checkpoint and resume
+
+#: A subprocess that runs ``jaxplace tune`` and SIGKILLs itself right after the first
+#: checkpoint is on disk (mid-fit: the kill a time limit gives, at a known step).
+KILLED_AFTER_CHECKPOINT = """
+import os, signal, sys
+from jaxplace.formats import files
+real = files.write_file
+def write_file(path, data, **kw):
+    real(path, data, **kw)
+    if str(path).endswith(".checkpoint.npz"):
+        os.kill(os.getpid(), signal.SIGKILL)
+files.write_file = write_file
+from jaxplace.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+def test_a_killed_tune_resumes_to_the_result_of_a_run_never_stopped(tmp_path, capsys):
+    """SIGKILL after the first checkpoint (step 5 of 12), ``--resume``: the same
+    ``params.json`` and ``history.csv`` as an uninterrupted run, and no checkpoint left.
+    Without ``--resume`` the checkpoint is not overwritten; a checkpoint of other settings
+    is refused."""
+    import os
+    import subprocess
+    import sys
+
+    from dataclasses import replace
+
+    from tests.fixtures import WAYPOINTS, flat_env, write_env, write_envs
+
+    folder = write_envs(tmp_path / "envs")
+    envs = f"{folder / 'a_corridor.json'},{folder / 'b_flat.json'}"
+    held_out = folder / "c_flat.json"  # the flat under another name: a held-out home of the same shapes
+    write_env(held_out, replace(flat_env(), name="flat_held_out"), WAYPOINTS[1])
+    flags = ["--envs", envs, "--test-envs", str(held_out), "--trajectories", "6", "--test-trajectories", "4"]
+    flags += ["--steps", "12", "--seed", "1", "--quiet"]
+    out = tmp_path / "resumed"
+    environ = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p))
+    cmd = [sys.executable, "-c", KILLED_AFTER_CHECKPOINT, "tune", *flags, "--out", str(out)]
+    r = subprocess.run(cmd, env=environ, capture_output=True, text=True, timeout=600)
+    ckpt = tmp_path / "resumed.checkpoint.npz"
+    assert r.returncode == -9 and ckpt.is_file() and not out.exists(), r.stderr
+    state = tune.checkpoint.from_bytes(ckpt.read_bytes(), tune.checkpoint.fingerprint(_config(flags)), str(ckpt))
+    assert state.step == 5 and state.history.step == list(range(6))
+
+    assert main(["tune", *flags, "--out", str(out)]) == 2  # the checkpoint is not overwritten
+    err = capsys.readouterr().err
+    assert len(err.splitlines()) == 1 and str(ckpt) in err and "--resume" in err, err
+    other = [f if f != "12" else "13" for f in flags]
+    assert main(["tune", *other, "--out", str(out), "--resume"]) == 2
+    assert "other settings" in capsys.readouterr().err and ckpt.is_file()
+
+    assert main(["tune", *flags, "--out", str(out), "--resume"]) == 0, capsys.readouterr().err
+    assert not ckpt.exists()
+    never = tmp_path / "never"
+    assert main(["tune", *flags, "--out", str(never)]) == 0, capsys.readouterr().err
+    assert not (tmp_path / "never.checkpoint.npz").exists()
+    for name in ("params.json", "history.csv"):
+        assert (out / name).read_bytes() == (never / name).read_bytes(), name
+    assert (never / "history.csv").read_text().count("\n") == 1 + 13
+
+
+def _config(flags):
+    """The ``TuneConfig`` the command line makes of ``tune FLAGS``."""
+    from jaxplace.cli import build_parser
+    from jaxplace.cli.tune import config_of
+
+    return config_of(build_parser().parse_args(["tune", *flags]))

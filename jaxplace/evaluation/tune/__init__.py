@@ -25,6 +25,7 @@ and checks every result with the exact closed loop (``exact_metrics``).
 """
 
 from jaxplace.evaluation.surrogate import OBJECTIVES
+from jaxplace.evaluation.tune import checkpoint
 from jaxplace.evaluation.tune.config import (
     DEFAULT_STEPS,
     DEFAULT_TEST_TRAJECTORIES,
@@ -40,7 +41,7 @@ from jaxplace.evaluation.tune.config import (
     subset,
     week_splits,
 )
-from jaxplace.evaluation.tune.fit import Fit, FitSettings, History, fit
+from jaxplace.evaluation.tune.fit import Fit, FitSettings, FitState, History, fit
 from jaxplace.evaluation.tune.report import (
     OUTPUT_FILES,
     TUNED_LABEL,
@@ -76,10 +77,12 @@ __all__ = [
     "TUNED_NAME",
     "Fit",
     "FitSettings",
+    "FitState",
     "History",
     "Split",
     "TuneConfig",
     "TuneResult",
+    "checkpoint",
     "decode",
     "default_values",
     "encode",

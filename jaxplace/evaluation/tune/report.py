@@ -100,6 +100,7 @@ def record(config, data, st, defaults: dict, tuned: dict, result, objectives: di
             "stopped_early": result.stopped_early,
             "seconds": round(result.seconds, 3),
             "first_step_seconds": round(result.compile_seconds, 3),
+            "seconds_at_step": [round(x, 3) for x in result.history.seconds],
             "optimizer": "optax.chain(clip_by_global_norm(clip), "
             "adam(warmup_cosine_decay_schedule(0, learning_rate, warmup, steps)))",
         },
@@ -124,15 +125,16 @@ def params_json(values: dict) -> str:
 
 
 def history_csv(h: History) -> str:
-    """``history.csv``: step, training and validation objective, seconds since the start."""
+    """``history.csv``: step, training and validation objective (what the run computed,
+    the same for the same settings and seed; the wall time is in ``report.json``)."""
     import csv
     import io
 
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["step", "train", "validation", "seconds"])
-    for step, tr, va, sec in zip(h.step, h.train, h.validation, h.seconds):
-        w.writerow([step] + ["" if not math.isfinite(x) else repr(float(x)) for x in (tr, va)] + [f"{sec:.3f}"])
+    w.writerow(["step", "train", "validation"])
+    for step, tr, va in zip(h.step, h.train, h.validation):
+        w.writerow([step] + ["" if not math.isfinite(x) else repr(float(x)) for x in (tr, va)])
     return buf.getvalue()
 
 

@@ -22,7 +22,7 @@ from jaxplace.evaluation.tune.config import (
     order_splits,
     week_splits,
 )
-from jaxplace.evaluation.tune.fit import Fit, fit
+from jaxplace.evaluation.tune.fit import Fit, FitState, fit
 from jaxplace.evaluation.tune.report import TUNED_NAME, summary
 from jaxplace.evaluation.tune.space import (
     decode,
@@ -206,10 +206,14 @@ def tune(
     *,
     progress: Callable[[int, float, float], None] | None = None,
     log: Callable[[str], None] | None = None,
+    resume: FitState | None = None,
+    checkpoint: Callable[[FitState], None] | None = None,
 ) -> TuneResult:
     """Tune, check with the exact closed loop, and report (nothing written). Raises
     ``InputError`` for bad input before anything is compiled. ``progress(step, train,
-    validation)`` after each optimiser step; ``log(message)`` at each stage."""
+    validation)`` after each optimiser step; ``log(message)`` at each stage;
+    ``checkpoint(state)`` after each validation step and ``resume`` (a state it was
+    given by a run of the same ``config``) as in ``fit``."""
     from jaxplace.evaluation.surrogate import objective
 
     say = log or (lambda msg: None)
@@ -226,7 +230,12 @@ def tune(
 
     say(f"tuning ({kind}, at most {config.fit.steps} steps)")
     defaults = default_values(float(data.setup.envs[0].resolution))
-    result = fit(loss, st.inputs["train"], st.inputs["validation"], encode(defaults), config.fit, progress)
+    if resume is not None:
+        say(f"resuming after step {resume.step}")
+    result = fit(
+        loss, st.inputs["train"], st.inputs["validation"], encode(defaults), config.fit, progress,
+        resume=resume, checkpoint=checkpoint,
+    )  # fmt: skip
     tuned = host_values(decode(result.best))
     timing["fit"] = round(result.seconds, 3)
     objs = objectives({"default": defaults, "tuned": tuned}, st.inputs, n_max)
