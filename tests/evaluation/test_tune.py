@@ -427,7 +427,6 @@ def test_a_killed_tune_resumes_to_the_result_of_a_run_never_stopped(tmp_path, ca
     import os
     import subprocess
     import sys
-
     from dataclasses import replace
 
     from tests.fixtures import WAYPOINTS, flat_env, write_env, write_envs
