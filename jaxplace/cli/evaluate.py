@@ -28,6 +28,7 @@ runs its share and process 0 merges them (``evaluation.processes``).
 
 from __future__ import annotations
 
+import contextlib
 import os
 import sys
 
@@ -96,7 +97,7 @@ def run(args) -> int:
     from jaxplace.evaluation.pipeline import evaluate
     from jaxplace.evaluation.processes import evaluate_share
     from jaxplace.evaluation.report import OUTPUT_FILES, output_files
-    from jaxplace.formats.files import check_output_dir, write_folder
+    from jaxplace.formats.files import check_output_dir, output_lock, write_folder
 
     approaches = inputs.approaches(args.approaches)
     from_file = {} if args.params is None else inputs.params_file(args.params)
@@ -118,16 +119,18 @@ def run(args) -> int:
         devices=mesh.size,
     )
     env_pairs = list(zip(envs, labels))
-    if procs.count > 1:
-        ev = evaluate_share(env_pairs, data.trajectories, args.seed, approaches, procs, f"{args.out}.shards", **kw)
-        if ev is None:
-            return 0
-    else:
-        ev = evaluate(env_pairs, data.trajectories, args.seed, approaches, **kw)
-    if args.params is not None:
-        ev.record["params_file"] = {"path": args.params, "values": from_file}
-    files = output_files(ev)
-    write_folder(args.out, files)
+    # one run writes OUT at a time (process 0 of a multi-process run: it alone writes it)
+    with output_lock(args.out) if procs.index == 0 else contextlib.nullcontext():
+        if procs.count > 1:
+            ev = evaluate_share(env_pairs, data.trajectories, args.seed, approaches, procs, f"{args.out}.shards", **kw)
+            if ev is None:
+                return 0
+        else:
+            ev = evaluate(env_pairs, data.trajectories, args.seed, approaches, **kw)
+        if args.params is not None:
+            ev.record["params_file"] = {"path": args.params, "values": from_file}
+        files = output_files(ev)
+        write_folder(args.out, files)
     if not args.quiet:
         print(files["table1.md"])
         print(f"wrote {', '.join(os.path.join(args.out, f) for f in OUTPUT_FILES)}", file=sys.stderr)

@@ -39,9 +39,11 @@ def _figures(table, out):
 def run(args) -> int:
     """The ``sweep`` command: returns the exit status (errors raise ``InputError``)."""
     from jaxplace.evaluation.sweep import load_config, run_sweep
+    from jaxplace.formats.files import output_lock
 
     cfg = load_config(args.config)
-    sw = run_sweep(cfg, args.out, chunk=args.chunk, progress=not args.quiet, figures=_figures, devices=args.devices)
+    with output_lock(args.out):  # two sweeps into one folder would mix their rows
+        sw = run_sweep(cfg, args.out, chunk=args.chunk, progress=not args.quiet, figures=_figures, devices=args.devices)
     if not args.quiet:
         print(
             f"{sw.simulated} combination(s) simulated, {sw.skipped} already done; wrote {', '.join(sw.files)}",

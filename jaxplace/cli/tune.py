@@ -146,14 +146,22 @@ def config_of(args):
 
 def run(args) -> int:
     """The ``tune`` command: returns the exit status (errors raise ``InputError``)."""
+    from jaxplace.evaluation.tune import OUTPUT_FILES
+    from jaxplace.formats.files import check_output_dir, output_lock
+
+    check_output_dir(args.out, OUTPUT_FILES)
+    config = config_of(args)
+    with output_lock(args.out):  # one run writes OUT and its checkpoint at a time
+        return _run(args, config)
+
+
+def _run(args, config) -> int:
     from jaxplace.base.errors import InputError
     from jaxplace.evaluation.tune import OUTPUT_FILES, checkpoint, output_files, tune
-    from jaxplace.formats.files import check_output_dir, check_output_file, read_bytes, write_file, write_folder
+    from jaxplace.formats.files import check_output_file, read_bytes, write_file, write_folder
     from jaxplace.plots.tuning import loss_png
 
     bars = []
-    check_output_dir(args.out, OUTPUT_FILES)
-    config = config_of(args)
     ckpt_path = checkpoint.path_for(args.out)
     print_ = checkpoint.fingerprint(config)
     resume = None

@@ -18,6 +18,9 @@ Outputs:
   exchange is not available, the old folder is first renamed aside and renamed back
   by the next run if it was killed in between. Temporaries left by a killed run are
   removed by the next run into the same target.
+* ``output_lock``: while a run writes a target, it holds ``TARGET.lock``; a second run
+  into the same target is refused in one line, and a lock left by a run that was
+  killed (its process gone, on this host) is taken over.
 
 Every failure raises ``InputError`` naming the path and ``--out``.
 
@@ -34,13 +37,16 @@ else reads these variables.
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import ctypes.util
 import os
 import secrets
 import shutil
 import signal
+import socket
 import stat
+import time
 from pathlib import Path
 
 from jaxplace.base.errors import InputError
@@ -332,10 +338,105 @@ def _umask() -> int:
     return mask
 
 
+# --------------------------------------------------------------------------- one run per target
+
+
+def lock_path(out) -> str:
+    """The lock of a run writing ``out``."""
+    return f"{str(out).rstrip('/')}.lock"
+
+
+def _holder(text: str) -> tuple[int, str, float] | None:
+    parts = text.split()
+    try:
+        return int(parts[0]), parts[1], float(parts[2])
+    except (IndexError, ValueError):
+        return None
+
+
+def _alive(pid: int, host: str) -> bool:
+    """Whether the process that wrote a lock may still run (another host's: assumed)."""
+    if host != socket.gethostname() or pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _take(path: str, mine: str, out) -> None:
+    for _ in range(4):
+        try:
+            fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+        except FileExistsError:
+            try:
+                with open(path, encoding="utf-8", errors="replace") as f:
+                    held = f.read(200)
+            except FileNotFoundError:
+                continue  # released meanwhile
+            except OSError as e:
+                raise _error(out, f"cannot read the lock {path}: {e.strerror}") from None
+            who = _holder(held)
+            if who is None or _alive(who[0], who[1]):
+                since = "" if who is None else f" (process {who[0]} on {who[1]}, since "
+                since += "" if who is None else time.strftime("%Y-%m-%d %H:%M:%S)", time.localtime(who[2]))
+                raise _error(
+                    out,
+                    f"another run{since} is writing here: wait for it or choose another --out "
+                    f"(delete {path} if no run is going on)",
+                ) from None
+            aside = f"{path}.stale.{os.getpid()}"  # a killed run's: move it aside (one taker wins), then retry
+            try:
+                os.rename(path, aside)
+            except FileNotFoundError:
+                continue
+            with open(aside, encoding="utf-8", errors="replace") as f:
+                moved = f.read(200)
+            if moved != held:  # another run took it over first and this is its fresh lock: give it back
+                os.rename(aside, path)
+                continue
+            os.remove(aside)
+            continue
+        except OSError as e:
+            raise _error(out, f"cannot write the lock {path}: {e.strerror}") from None
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(mine)
+        return
+    raise _error(out, f"cannot take the lock {path}: other runs keep taking it")
+
+
+@contextlib.contextmanager
+def output_lock(out):
+    """Hold ``OUT.lock`` (this process's id, host and start time) while the body writes
+    ``out``: a second run into ``out`` raises ``InputError`` naming the holder, and a
+    lock whose process is gone (killed, on this host) is taken over. Released (deleted)
+    when the body ends, however it ends."""
+    path = lock_path(out)
+    mine = f"{os.getpid()} {socket.gethostname()} {time.time():.0f}\n"
+    _take(path, mine, out)
+    try:
+        yield path
+    finally:
+        try:
+            with open(path, encoding="utf-8", errors="replace") as f:
+                ours = f.read(200) == mine
+            if ours:
+                os.remove(path)
+        except OSError:
+            pass
+
+
 __all__ = [
     "DEFAULT_MAX_BYTES",
+    "UTF8_BOM",
     "check_output_dir",
     "check_output_file",
+    "decode_text",
+    "lock_path",
+    "output_lock",
     "read_bytes",
     "read_text",
     "recover_folder",

@@ -600,3 +600,57 @@ def test_a_yaml_key_given_twice_is_an_error(tmp_path, capsys):
     assert main(["sweep", str(config), "--out", str(out), "--quiet"]) == 2
     one_line_error(capsys, str(config), "'seed'", "twice", "line")
     assert not out.exists()
+
+
+# --------------------------------------------------------------------------- one run per output
+
+
+def _stub_evaluate(monkeypatch, calls: list):
+    from jaxplace.evaluation import pipeline
+
+    def stub(*a, **k):
+        calls.append(1)
+        raise InputError("the stub ran", field="--out")
+
+    monkeypatch.setattr(pipeline, "evaluate", stub)
+
+
+def test_a_second_run_into_one_output_is_refused(tmp_path, capsys, monkeypatch):
+    """``OUT.lock`` held by a live process (another run): refused in one line naming it,
+    before any work, the lock left as it was."""
+    from jaxplace.formats.files import lock_path
+
+    calls = []
+    _stub_evaluate(monkeypatch, calls)
+    env = _env_file(tmp_path, json.dumps(ENV))
+    out = tmp_path / "out"
+    other = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        import socket
+
+        held = f"{other.pid} {socket.gethostname()} {time.time():.0f}\n"
+        Path(lock_path(out)).write_text(held)
+        assert main(["evaluate", "--envs", str(env), "--trajectories", "2", "--out", str(out), "--quiet"]) == 2
+        one_line_error(capsys, lock_path(out), "another run", f"process {other.pid}", "--out")
+        assert calls == [] and Path(lock_path(out)).read_text() == held and not out.exists()
+    finally:
+        other.kill()
+        other.wait()
+
+
+def test_the_lock_of_a_killed_run_is_taken_over_and_released(tmp_path, capsys, monkeypatch):
+    import socket
+
+    from jaxplace.formats.files import lock_path
+
+    calls = []
+    _stub_evaluate(monkeypatch, calls)
+    env = _env_file(tmp_path, json.dumps(ENV))
+    out = tmp_path / "out"
+    gone = subprocess.Popen([sys.executable, "-c", "pass"])
+    gone.wait()  # its process id now belongs to no process
+    Path(lock_path(out)).write_text(f"{gone.pid} {socket.gethostname()} {time.time():.0f}\n")
+    assert main(["evaluate", "--envs", str(env), "--trajectories", "2", "--out", str(out), "--quiet"]) == 2
+    one_line_error(capsys, "the stub ran")
+    assert calls == [1] and not Path(lock_path(out)).exists()
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith("out")] == []
