@@ -200,6 +200,14 @@ def _tmp_name(target: Path, tag: str, suffix: str = "") -> Path:
     return target.parent / f".{target.name}.{tag}.{os.getpid()}.{secrets.token_hex(4)}{suffix}"
 
 
+def _write_all(f, data: str | bytes) -> None:
+    """Every output file's content goes to disk here (written, flushed, synced): the one
+    step a full disk fails (``tests/evaluation/test_outputs.py`` makes it fail)."""
+    f.write(data)
+    f.flush()
+    os.fsync(f.fileno())
+
+
 def write_file(path, data: str | bytes, *, parents: bool = False) -> None:
     """Write ``data`` to ``path`` atomically (module doc); the umask sets the mode.
     ``parents``: create missing folders."""
@@ -217,9 +225,7 @@ def write_file(path, data: str | bytes, *, parents: bool = False) -> None:
         raise _error(path, f"cannot write: {e.strerror}") from None
     try:
         with os.fdopen(fd, mode, **({} if mode == "wb" else {"encoding": "utf-8"})) as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
+            _write_all(f, data)
         os.replace(tmp, target)
     except BaseException as e:
         tmp.unlink(missing_ok=True)
@@ -306,9 +312,7 @@ def write_folder(out, files: dict[str, str | bytes], names=None) -> None:
                 raise ValueError(f"write_folder: bad file name {name!r}")
             mode = "wb" if isinstance(data, bytes) else "w"
             with open(new / name, mode, **({} if mode == "wb" else {"encoding": "utf-8"})) as f:
-                f.write(data)
-                f.flush()
-                os.fsync(f.fileno())
+                _write_all(f, data)
         os.chmod(new, 0o777 & ~_umask())
         _kill_point("written")
         if not target.exists():

@@ -206,3 +206,70 @@ def test_inputs_are_regular_files_only(tmp_path, capsys):
         assert main(["plan", str(path)]) == 2  # returns at once: nothing is opened for reading
         err = capsys.readouterr().err
         assert len(err.splitlines()) == 1 and ("not a regular file" in err or "folder" in err)
+
+
+def _disk_full_at(monkeypatch, k: int) -> list:
+    """Make the ``k``-th file written from now on (``files._write_all``, every output's
+    one write) fail as a full disk does. Returns the list of write numbers attempted."""
+    import errno
+
+    from jaxplace.formats import files
+
+    real, calls = files._write_all, []
+
+    def write_all(f, data):
+        calls.append(len(calls) + 1)
+        if len(calls) == k:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        real(f, data)
+
+    monkeypatch.setattr(files, "_write_all", write_all)
+    return calls
+
+
+def test_a_full_disk_at_each_output_step_leaves_the_old_outputs(tmp_path, capsys, monkeypatch):
+    """``evaluate`` (simulation and tables stubbed: what is tested is the writing) with
+    the disk full at its 1st, 2nd, ... file: each time one line naming ``--out``, the
+    previous set whole, no temporary left; once every file fits, the new set."""
+    from jaxplace.evaluation import pipeline, report
+
+    monkeypatch.setattr(
+        report,
+        "output_files",
+        lambda ev: {n: ('{"command": "jaxplace evaluate"}' if n == "table1.json" else "new " + n) for n in OUTPUT_FILES},
+    )
+    monkeypatch.setattr(pipeline, "evaluate", lambda *a, **k: None)
+    envs, out = _envs_dir(tmp_path), tmp_path / "results"
+    write_folder(out, OLD)
+    argv = ["evaluate", "--envs", str(envs), "--trajectories", "2", "--quiet", "--out", str(out)]
+    for k in range(1, len(OUTPUT_FILES) + 1):
+        with monkeypatch.context() as m:
+            calls = _disk_full_at(m, k)
+            assert main(argv) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and "No space left on device" in err and "--out" in err, err
+        assert calls == list(range(1, k + 1))
+        assert _snapshot(out) == OLD and _temporaries(out) == [], k
+        assert not Path(f"{out}.lock").exists()
+    with monkeypatch.context() as m:
+        calls = _disk_full_at(m, len(OUTPUT_FILES) + 1)
+        assert main(argv) == 0, capsys.readouterr().err
+    assert len(calls) == len(OUTPUT_FILES) and assert_old_or_new(out) == "new"
+
+
+def test_a_full_disk_while_writing_a_file_leaves_the_old_one(tmp_path, capsys, monkeypatch):
+    """``convert-log`` (one file, ``write_file``): the old file whole, no temporary."""
+    env = tmp_path / "env.json"
+    obj = corridor_env().to_json()
+    obj["objects"] = [o | {"name": o["class"]} for o in obj["objects"]]
+    env.write_text(json.dumps(obj))
+    log = tmp_path / "log.csv"
+    log.write_text("start,end,object\n0,10,bed\n12,15,sofa\n")
+    out = tmp_path / "traj.json"
+    out.write_text("old\n")
+    with monkeypatch.context() as m:
+        _disk_full_at(m, 1)
+        assert main(["convert-log", str(log), "--env", str(env), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "No space left on device" in err, err
+    assert out.read_text() == "old\n" and sorted(p.name for p in tmp_path.iterdir()) == ["env.json", "log.csv", "traj.json"]
