@@ -654,3 +654,30 @@ def test_the_lock_of_a_killed_run_is_taken_over_and_released(tmp_path, capsys, m
     one_line_error(capsys, "the stub ran")
     assert calls == [1] and not Path(lock_path(out)).exists()
     assert [p.name for p in tmp_path.iterdir() if p.name.startswith("out")] == []
+
+
+# --------------------------------------------------------------------------- tune's size
+
+
+TUNE_TOO_LARGE = {
+    "a million homes": (["--homes", "1000000"], "--homes", "at most 10,000"),
+    "homes past the memory": (["--homes", "5000"], "--homes", "of distance tables"),
+    "1e11 steps": (["--steps", "100000000000"], "--steps", "at most 100,000"),
+    "9 million held-out trajectories": (["--test-trajectories", "9000000"], "--test-trajectories", "of memory"),
+}
+
+
+@pytest.mark.parametrize("flags,field,words", TUNE_TOO_LARGE.values(), ids=TUNE_TOO_LARGE.keys())
+def test_tune_too_large_is_refused_before_any_work(flags, field, words, tmp_path, capsys, monkeypatch):
+    """``tune --homes 1000000`` (and the like) started generating homes and never
+    answered; now it is refused within seconds, naming the flag, the figure and the limit."""
+    from jaxplace.envs import generator
+
+    monkeypatch.setattr("jaxplace.formats.memory.available_bytes", lambda: 8 * 1024**3)
+    monkeypatch.setattr(generator, "generate_homes", lambda *a, **k: pytest.fail("homes were generated"))
+    out = tmp_path / "tuned"
+    t0 = time.perf_counter()
+    assert main(["tune", *flags, "--out", str(out), "--quiet"]) == 2
+    assert time.perf_counter() - t0 < 5
+    one_line_error(capsys, f"field '{field}'", words)
+    assert not out.exists() and list(tmp_path.iterdir()) == []

@@ -36,6 +36,12 @@ GENERATOR_SEED = 1000
 #: Share of the real home's first-week days used for training (the rest validate).
 TRAIN_DAYS = 5 / 7
 
+#: Bounds of a tuning run, checked before any work (``check_work``): optimiser steps,
+#: generated homes, and the memory of a generated home's tables (its all-pairs
+#: distances between free cells: at most ``generator.AREA_RANGE[1]`` m^2 of floor).
+MAX_STEPS = 100_000
+MAX_HOMES = 10_000
+
 
 class TuneConfig(NamedTuple):
     """Everything ``tune`` needs (host values)."""
@@ -169,10 +175,49 @@ def week_splits(su, seed: int) -> tuple[Split, Split]:
     return out[0], out[1]
 
 
+def home_bytes() -> int:
+    """Memory of the tables of one generated home (bytes): its all-pairs distances, float32."""
+    from jaxplace.envs import generator
+
+    cells = generator.AREA_RANGE[1] / generator.RESOLUTION**2
+    return int(cells * cells * 4)
+
+
+def check_work(config: TuneConfig) -> None:
+    """Refuse (``InputError`` naming the flag, with the figure and the limit) a run
+    whose size would take days or more memory than the machine has, before anything
+    is generated or allocated."""
+    from jaxplace.base.settings import MAX_TRAJECTORIES
+    from jaxplace.evaluation import inputs
+    from jaxplace.formats.memory import available_bytes, gib
+
+    if config.fit.steps > MAX_STEPS:
+        raise InputError(f"{config.fit.steps:,} optimiser steps: at most {MAX_STEPS:,}", field="--steps")
+    if config.envs is None and config.trajectories != "real":
+        if config.homes > MAX_HOMES:
+            raise InputError(f"{config.homes:,} generated homes: at most {MAX_HOMES:,}", field="--homes")
+        need, free = config.homes * home_bytes(), available_bytes()
+        if free is not None and need > free // 2:
+            raise InputError(
+                f"{config.homes:,} generated homes need about {gib(need)} of distance tables, more than half "
+                f"of the {gib(free)} available; give fewer",
+                field="--homes",
+            )
+    for flag, n in (("--trajectories", config.trajectories), ("--test-trajectories", config.test_trajectories)):
+        if isinstance(n, int) and n > MAX_TRAJECTORIES:
+            raise InputError(f"{n:,} trajectories: at most {MAX_TRAJECTORIES:,}", field=flag)
+        try:
+            inputs.check_work(n, tuple(config.approaches))
+        except InputError as e:
+            raise InputError(e.message, field=flag) from None
+
+
 def check_config(config: TuneConfig):
     """The tuning and held-out environments, checked (``InputError`` before any work)."""
     from jaxplace import envs as builtin
     from jaxplace.evaluation import inputs
+
+    check_work(config)
 
     if config.objective not in OBJECTIVES:
         raise InputError(
@@ -226,4 +271,4 @@ def check_config(config: TuneConfig):
     return env_list, list(zip(test_envs, test_labels))
 
 
-__all__ = ["DEFAULT_STEPS", "DEFAULT_TEST_TRAJECTORIES", "DEFAULT_TRAJECTORIES", "GENERATED_HOMES", "GENERATOR_SEED", "TRAIN_DAYS", "Split", "TuneConfig", "check_config", "env_splits", "generated_homes", "order_splits", "subset", "week_splits"]
+__all__ = ["DEFAULT_STEPS", "DEFAULT_TEST_TRAJECTORIES", "DEFAULT_TRAJECTORIES", "GENERATED_HOMES", "GENERATOR_SEED", "TRAIN_DAYS", "MAX_STEPS", "MAX_HOMES", "Split", "TuneConfig", "check_config", "check_work", "home_bytes", "env_splits", "generated_homes", "order_splits", "subset", "week_splits"]
