@@ -14,7 +14,9 @@ and checks every result with the exact closed loop (``exact_metrics``).
   ``softplus`` for the exponents and ``sig_k``, ``pi * sigmoid`` for the angle.
   Nothing is clipped.
 * **Optimiser** (``fit``): optax Adam with a warm-up-cosine schedule and gradient
-  clipping, early stopping on the validation objective.
+  clipping, early stopping on the validation objective; its state after each
+  validation step (``FitState``) is what a checkpoint holds (``checkpoint``), so that a
+  killed run resumes to the result of one never stopped.
 * **Splits** (``tune``): by environment (generated homes, or the given ones) for
   training and validation, and held-out homes (default: the 8 built-in ones) for the
   exact Table I; for the real home (``--trajectories real``, the MIT activity data) subject 1's
