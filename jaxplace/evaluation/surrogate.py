@@ -109,14 +109,17 @@ class EmbeddingInfo(NamedTuple):
 
 def mds(d: np.ndarray, dims: int) -> np.ndarray:
     """Classical multidimensional scaling of a distance matrix: points [N, dims] whose
-    Euclidean distances approximate ``d`` (the top positive eigenvectors)."""
+    Euclidean distances approximate ``d`` (the top positive eigenvectors; fewer than
+    ``dims`` points need fewer coordinates, the others are 0)."""
     n = d.shape[0]
     j = np.eye(n) - 1.0 / n
     b = -0.5 * j @ (d.astype(np.float64) ** 2) @ j
     vals, vecs = np.linalg.eigh(b)
     order = np.argsort(vals)[::-1][:dims]
     lam = np.maximum(vals[order], 0.0)
-    return (vecs[:, order] * np.sqrt(lam)[None, :]).astype(np.float32)
+    out = np.zeros((n, dims), np.float32)
+    out[:, : len(order)] = vecs[:, order] * np.sqrt(lam)[None, :]
+    return out
 
 
 def tuning_candidates(we: EnvWorld, model: Model, size: int | None = None) -> Candidates:

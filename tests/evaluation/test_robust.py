@@ -681,3 +681,26 @@ def test_tune_too_large_is_refused_before_any_work(flags, field, words, tmp_path
     assert time.perf_counter() - t0 < 5
     one_line_error(capsys, f"field '{field}'", words)
     assert not out.exists() and list(tmp_path.iterdir()) == []
+
+
+def test_tune_on_a_home_of_two_free_cells():
+    """A home with fewer candidate cells than the embedding's dimensions (2 cells, 4
+    dimensions): ``tune`` stopped with a numpy broadcasting traceback; the embedding
+    now has zeros in the coordinates it does not need, and keeps the distances."""
+    from jaxplace.base.errors import Where
+    from jaxplace.core.planner import default_model
+    from jaxplace.evaluation import surrogate
+    from jaxplace.formats.environment import parse_environment
+    from jaxplace.sim.world import build_world
+
+    tiny = {"name": "tiny", "resolution": 0.25, "map": ["####", "#..#", "####"],
+            "objects": [{"class": "bed", "cell": [1, 1]}, {"class": "cup", "cell": [1, 2]}]}  # fmt: skip
+    world, _ = build_world([parse_environment(tiny, Where(file="tiny.json"))])
+    model = default_model()
+    n = surrogate.candidate_count(world, model, [0])
+    data, info = surrogate.env_data(world, 0, model, num_candidates=n, dims=4)
+    assert info.candidates == 2 and data.embed.shape == (n, 4)
+    e = np.asarray(data.embed)[:2]
+    assert np.linalg.norm(e[0] - e[1]) == pytest.approx(0.25, rel=1e-5)
+    pts = surrogate.mds(np.array([[0.0, 3.0], [3.0, 0.0]]), 8)
+    assert pts.shape == (2, 8) and np.linalg.norm(pts[0] - pts[1]) == pytest.approx(3.0, rel=1e-6)
