@@ -194,7 +194,39 @@ def environments(spec) -> tuple[list[Environment], list[str]]:
             raise InputError("no environment given", field="--envs")
     for env, label in loaded:
         check_env(env, label)
+    check_tables(loaded)
     return [e for e, _ in loaded], [lab for _, lab in loaded]
+
+
+#: Most free cells of one environment: the closed loop keeps the distances between
+#: every pair of free cells (float32), 16 GiB at this size.
+MAX_FREE_CELLS = 65_536
+
+
+def check_tables(loaded: Sequence[tuple[Environment, str]]) -> None:
+    """Refuse, before anything is allocated, environments whose distance tables (all
+    pairs of free cells, each environment padded to the largest: ``sim.world``) exceed
+    ``MAX_FREE_CELLS`` or half the free memory; the error names the largest map."""
+    from jaxplace.formats.memory import available_bytes, gib
+
+    counts = [int(np.count_nonzero(e.free)) for e, _ in loaded]
+    i = int(np.argmax(counts))
+    f, label = counts[i], loaded[i][1]
+    if f > MAX_FREE_CELLS:
+        raise InputError(
+            f"{f:,} free cells: at most {MAX_FREE_CELLS:,} (the closed loop keeps the distance between every "
+            "pair of free cells); use a coarser resolution or a smaller map",
+            file=label,
+            field="map",
+        )
+    need, free = len(loaded) * f * f * 4, available_bytes()
+    if free is not None and need > free // 2:
+        raise InputError(
+            f"{len(loaded)} environment(s) of up to {f:,} free cells need about {gib(need)} of distance tables "
+            f"(every pair of free cells), more than half of the {gib(free)} available; use coarser or fewer maps",
+            file=label,
+            field="map",
+        )
 
 
 def interaction_matrix(value, where: str = "--interaction") -> np.ndarray:
@@ -417,6 +449,7 @@ def check_work(trajectories, approaches_: tuple[str, ...]) -> None:
 
 
 __all__ = [
+    "MAX_FREE_CELLS",
     "Data",
     "INTERACTIONS",
     "Interaction",
@@ -424,6 +457,7 @@ __all__ = [
     "Training",
     "approaches",
     "check_env",
+    "check_tables",
     "check_recorded",
     "check_work",
     "data",

@@ -704,3 +704,30 @@ def test_tune_on_a_home_of_two_free_cells():
     assert np.linalg.norm(e[0] - e[1]) == pytest.approx(0.25, rel=1e-5)
     pts = surrogate.mds(np.array([[0.0, 3.0], [3.0, 0.0]]), 8)
     assert pts.shape == (2, 8) and np.linalg.norm(pts[0] - pts[1]) == pytest.approx(3.0, rel=1e-6)
+
+
+def _open_map(rows: int, cols: int) -> dict:
+    """An environment of one open room, ``rows`` x ``cols`` free cells inside its wall."""
+    grid = ["#" * (cols + 2)] + ["#" + "." * cols + "#" for _ in range(rows)] + ["#" * (cols + 2)]
+    return {"resolution": 0.25, "map": grid,
+            "objects": [{"class": "bed", "cell": [1, 1]}, {"class": "cup", "cell": [rows, cols]}]}  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    "rows,free_gib,words",
+    [(300, 64, ["90,000 free cells", "at most 65,536"]), (200, 4, ["40,000 free cells", "of distance tables"])],
+    ids=["more free cells than the bound", "tables past the memory"],
+)
+def test_a_map_too_large_for_its_distance_tables_is_refused(rows, free_gib, words, tmp_path, capsys, no_simulation,
+                                                            monkeypatch):  # fmt: skip
+    """A 512 x 512 MovingAI map (235,900 free cells: 222 GB of all-pairs distances)
+    made ``evaluate`` abort inside XLA (exit status 134); the tables are now sized
+    before they are allocated."""
+    monkeypatch.setattr("jaxplace.formats.memory.available_bytes", lambda: free_gib * 1024**3)
+    env = _env_file(tmp_path, json.dumps(_open_map(rows, rows)), "big.json")
+    out = tmp_path / "out"
+    t0 = time.perf_counter()
+    assert main(["evaluate", "--envs", str(env), "--trajectories", "2", "--quiet", "--out", str(out)]) == 2
+    assert time.perf_counter() - t0 < 5
+    one_line_error(capsys, str(env), "field 'map'", *words)
+    assert not out.exists()
