@@ -186,7 +186,8 @@ def _run(args, config) -> int:
 
         def progress(step, train, val):
             if not bars:  # made at the first step, after the setup's messages
-                bars.append(tqdm(total=config.fit.steps, desc="tuning", unit="step", file=sys.stderr))
+                done = 0 if resume is None else resume.step  # a resumed fit starts after its checkpoint
+                bars.append(tqdm(total=config.fit.steps, initial=done, desc="tuning", unit="step", file=sys.stderr))
             bars[0].update(1)
             post = {"train": f"{train:.4f}"}
             if math.isfinite(val):

@@ -363,11 +363,11 @@ def _alive(pid: int, host: str) -> bool:
     if host != socket.gethostname() or pid == os.getpid():
         return True
     try:
-        os.kill(pid, 0)
+        os.kill(pid, 0)  # no signal sent: only whether the process exists
     except ProcessLookupError:
         return False
-    except PermissionError:
-        return True
+    except PermissionError:  # it exists, under another user
+        pass
     return True
 
 
@@ -385,8 +385,10 @@ def _take(path: str, mine: str, out) -> None:
                 raise _error(out, f"cannot read the lock {path}: {e.strerror}") from None
             who = _holder(held)
             if who is None or _alive(who[0], who[1]):
-                since = "" if who is None else f" (process {who[0]} on {who[1]}, since "
-                since += "" if who is None else time.strftime("%Y-%m-%d %H:%M:%S)", time.localtime(who[2]))
+                since = ""
+                if who is not None:
+                    started = time.strftime("%Y-%m-%d %H:%M:%S", time.localtime(who[2]))
+                    since = f" (process {who[0]} on {who[1]}, since {started})"
                 raise _error(
                     out,
                     f"another run{since} is writing here: wait for it or choose another --out "

@@ -76,8 +76,6 @@ def _object(pairs: list) -> dict:
 def loads(text: str, file: str | None = None) -> object:
     """Parse JSON text (see the module doc for how numbers are read; a key given twice
     in one object is an error, not the last one silently kept)."""
-    if text.startswith("\ufeff"):
-        text = text[1:]
     if not _depth_ok(text, MAX_DEPTH):
         raise InputError(f"JSON nested more than {MAX_DEPTH} deep", file=file)
     try:
