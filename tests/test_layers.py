@@ -8,7 +8,7 @@ Layers, bottom up, one folder (or top-level module) each (docs/architecture.md):
 0. ``base``: what everything else stands on;
 1. ``core``: the planner core;
 2. ``formats``, ``envs``, ``datasets``: host I/O and data;
-3. ``sim``: the closed-loop simulation;
+3. ``sim``, ``robot``: the closed-loop simulation; the planner on a robot;
 4. ``evaluation``: evaluation, sweeps, tuning, batched planning;
 5. ``cli``, ``plots``, ``demo``: the edge.
 """
@@ -32,6 +32,7 @@ LAYERS = {
     "envs": 2,
     "datasets": 2,
     "sim": 3,
+    "robot": 3,
     "evaluation": 4,
     "cli": 5,
     "plots": 5,

@@ -47,7 +47,12 @@ GROUPS = {
     "sim": "sim.settings.SimParams",
     "static": "sim.settings.SimStatic",
     "sampling": "sim.settings.Sampling",
+    "online": "robot.online.OnlineSettings",
+    "perception": "robot.perception.PerceptionSettings",
 }
+#: The groups of the closed loop (``--set``, sweep grids, ``sim.settings.Protocol``);
+#: ``online`` and ``perception`` are the robot's (``jaxplace.robot``).
+CLOSED_LOOP_GROUPS = ("planner", "fields", "sim", "static", "sampling")
 
 
 class Tuned(NamedTuple):
@@ -92,6 +97,14 @@ def _base(default, unit, doc, *, low_open=True):
 
 def _sampling(default, low, high, unit, doc, *, low_open=False, type_=float, optional=False):
     return _s("sampling", "host", type_, default, low, high, unit, doc, low_open=low_open, optional=optional)
+
+
+def _online(default, low, high, unit, doc, *, low_open=False):
+    return _s("online", "dynamic", float, default, low, high, unit, doc, low_open=low_open)
+
+
+def _perception(default, low, high, unit, doc, *, low_open=False):
+    return _s("perception", "host", float, default, low, high, unit, doc, low_open=low_open)
 
 
 #: Every setting, by key (``--set KEY=VALUE``, sweep grids, a scenario's ``params``).
@@ -172,7 +185,27 @@ SETTINGS: dict[str, Setting] = {
         None, 0.0, None, "s", "recorded dwells longer than this are cut to it (none: as recorded)",
         low_open=True, optional=True,
     ),
+    # ---- the online planner on a robot (robot.online.OnlineSettings)
+    "track_window": _online(1.0, 0.0, 60.0, "s", "span of the newest track samples smoothed into position, heading and speed", low_open=True),
+    "heading_min_speed": _online(
+        0.3, 0.0, 10.0, "m/s", "slowest smoothed speed whose velocity gives the heading (below: the track's orientation, else the last heading)"
+    ),
+    "track_lost_after": _online(2.0, 0.0, 3600.0, "s", "a track unseen for this long is lost: the goal holds until it is seen again", low_open=True),
+    "goal_margin": _online(0.1, 0.0, 100.0, "", "a new goal must beat the current goal's utility by this fraction"),
+    "goal_interval": _online(1.0, 0.0, 3600.0, "s", "shortest time between two goals sent (0: any rate)"),
+    # ---- perception of the person (robot.perception.PerceptionSettings)
+    "facing_angle": _perception(
+        math.pi / 4, 0.0, math.pi, "rad", "an interaction needs the torso to face the object within this angle", low_open=True
+    ),
+    "hand_distance": _perception(0.3, 0.0, 10.0, "m", "... and a hand within this distance of the object", low_open=True),
+    "event_radius": _perception(
+        0.5, 0.0, 100.0, "m", "an interaction from a track alone: the person stays within this distance of an object ...", low_open=True
+    ),
+    "event_dwell": _perception(2.0, 0.0, 3600.0, "s", "... for at least this long", low_open=True),
 }
+
+#: The closed loop's settings (``--set``, sweep grids, ``sim.settings.Protocol``).
+CLOSED_LOOP: dict[str, Setting] = {k: s for k, s in SETTINGS.items() if s.group in CLOSED_LOOP_GROUPS}
 
 #: The keys of a scenario's ``params`` and of a parameters file (``--params``).
 PARAMS_KEYS: tuple[str, ...] = tuple(k for k, s in SETTINGS.items() if s.group in ("planner", "fields")) + ("n_max",)
@@ -281,6 +314,8 @@ def markdown_table() -> str:
 
 
 __all__ = [
+    "CLOSED_LOOP",
+    "CLOSED_LOOP_GROUPS",
     "FLOAT32_MAX",
     "GROUPS",
     "KINDS",

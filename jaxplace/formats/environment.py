@@ -13,6 +13,9 @@ File format (JSON; every key is described in docs/own-data.md)::
                    "help": true}, ...],  # "name", "help" optional (help: the class
                                          #  default of SPEC 3 unless given)
       "waypoints": [[row, col], ...],    # optional detour cells (free)
+      "origin": [x, y],                  # optional: metres of the map's lower-left
+                                         #  corner in the robot's map frame
+                                         #  (base.frame; default [0, 0])
       "rooms": [...], "doors": [...], "description": "...", ...   # metadata, kept
     }
 
@@ -34,6 +37,7 @@ import numpy as np
 
 from jaxplace.base import grid
 from jaxplace.base.errors import InputError, Where
+from jaxplace.base.frame import MapFrame
 from jaxplace.base.padding import pad_axis, pad_grid
 from jaxplace.core.interaction import CLASS_INDEX, CLASSES, default_help
 from jaxplace.formats.files import read_text
@@ -46,7 +50,10 @@ MAX_SIDE = 4096
 #: Accepted resolutions (metres per cell): from a millimetre grid to a kilometre grid.
 MIN_RESOLUTION, MAX_RESOLUTION = 1e-3, 1e3
 #: Keys of an environment file the loader uses.
-ENVIRONMENT_KEYS = ("name", "resolution", "map", "map_file", "objects", "waypoints")
+ENVIRONMENT_KEYS = ("name", "resolution", "map", "map_file", "objects", "waypoints", "origin")
+#: Largest magnitude of an origin coordinate (m): far beyond any building, and where
+#: float32 still resolves a millimetre cell.
+MAX_ORIGIN = 1e4
 #: Keys kept as metadata (not used by the loader).
 METADATA_KEYS = (
     "description",
@@ -77,10 +84,16 @@ class Environment:
     obj_help: np.ndarray | None = None  # bool [K]: help per object; None: the class default (SPEC 3)
     waypoints: np.ndarray | None = None  # int32 [P, 2] detour cells; None: ``default_waypoints``
     metadata: dict = field(default_factory=dict)  # METADATA_KEYS found in the file
+    origin: tuple[float, float] = (0.0, 0.0)  # metres of the lower-left corner in the map frame
 
     @property
     def shape(self) -> tuple[int, int]:
         return tuple(self.free.shape)
+
+    @property
+    def frame(self) -> MapFrame:
+        """Where the grid lies in the robot's metric map frame (``base.frame``)."""
+        return MapFrame(float(self.resolution), int(self.free.shape[0]), float(self.origin[0]), float(self.origin[1]))
 
     @property
     def num_objects(self) -> int:
@@ -125,6 +138,8 @@ class Environment:
         }
         if self.waypoints is not None:
             out["waypoints"] = np.asarray(self.waypoints).tolist()
+        if tuple(self.origin) != (0.0, 0.0):
+            out["origin"] = [float(self.origin[0]), float(self.origin[1])]
         out.update(self.metadata)
         return out
 
@@ -287,6 +302,13 @@ def parse_environment(
             if not free[r, c]:
                 raise ww.at(i).error(f"waypoint on a blocked cell [{r}, {c}]")
     nm = as_str(obj.get("name", name or "environment"), where.at("name"))
+    origin = (0.0, 0.0)
+    if obj.get("origin") is not None:
+        wg = where.at("origin")
+        xy = as_list(obj["origin"], wg)
+        if len(xy) != 2:
+            raise wg.error(f"must be [x, y] in metres, got {len(xy)} values")
+        origin = tuple(number(v, wg.at(i), low=-MAX_ORIGIN, high=MAX_ORIGIN) for i, v in enumerate(xy))
     return Environment(
         free=free,
         resolution=resolution,
@@ -297,6 +319,7 @@ def parse_environment(
         obj_help=obj_help,
         waypoints=waypoints,
         metadata={k: obj[k] for k in METADATA_KEYS if k in obj},
+        origin=origin,
     )
 
 

@@ -22,8 +22,12 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxplace.base import settings as declared
-from jaxplace.base.settings import SETTINGS, Setting
+from jaxplace.base.settings import Setting
 from jaxplace.core.params import FieldConfig, Params
+
+#: The closed loop's settings, by key (``base.settings.CLOSED_LOOP``: the robot's
+#: ``online`` and ``perception`` settings are not the closed loop's).
+SETTINGS: dict[str, Setting] = declared.CLOSED_LOOP
 
 #: Largest number of simulation steps of one trajectory.
 MAX_STEPS = 10**6

@@ -48,9 +48,13 @@ def test_static_settings_are_simstatic_fields_with_the_declared_defaults():
 
 
 def test_set_takes_exactly_the_declared_keys_with_the_declared_ranges():
-    assert sim_settings.SETTINGS is SETTINGS
-    assert set(sim_settings.OPTIONAL) == {k for k, s in SETTINGS.items() if s.optional}
-    for key, s in SETTINGS.items():
+    closed_loop = {k: s for k, s in SETTINGS.items() if s.group in declared.CLOSED_LOOP_GROUPS}
+    assert sim_settings.SETTINGS == closed_loop and set(Protocol().to_dict()) == set(closed_loop)
+    assert set(sim_settings.OPTIONAL) == {k for k, s in closed_loop.items() if s.optional}
+    for key in set(SETTINGS) - set(closed_loop):  # the robot's settings are not the closed loop's
+        with pytest.raises(InputError, match="--set"):
+            inputs.overrides([f"{key}={SETTINGS[key].default}"])
+    for key, s in closed_loop.items():
         if s.default is not None:
             assert inputs.overrides([f"{key}={s.default}"]) == {key: s.default}
         if s.low is not None:
@@ -65,9 +69,9 @@ def test_set_takes_exactly_the_declared_keys_with_the_declared_ranges():
 
 
 def test_the_sweep_groups_by_the_declared_kind():
-    for key, s in SETTINGS.items():
+    for key, s in sim_settings.SETTINGS.items():
         assert sweep.kind(key) == s.kind
-    dynamic = {k for k in SETTINGS if sweep.kind(k) == "dynamic"}
+    dynamic = {k for k in sim_settings.SETTINGS if sweep.kind(k) == "dynamic"}
     assert dynamic == (set(Params._fields) | set(SimParams._fields)) - {"f_update"}
 
 
