@@ -5,7 +5,8 @@ belief, utility, planner, and the relaxed planner of SPEC 12): everything a user
 here. The file formats (``jaxplace.formats``), datasets (``jaxplace.datasets``,
 ``jaxplace.envs``), the closed-loop simulation (``jaxplace.sim``), the evaluation
 (``jaxplace.evaluation``), the command line and the figures (``jaxplace.plots``)
-live in their own packages and are imported only when used.
+live in their own packages and are imported only when used; so is the online
+planner for a robot, ``jaxplace.Planner`` (``jaxplace.robot.online``).
 """
 
 from jaxplace.base.grid import NEIGHBOURS, allowed_moves, components
@@ -67,7 +68,16 @@ from jaxplace.core.utility import horizon_coefficients, inverse_distance, object
 
 __version__ = "0.1.0"
 
-__all__ = [n for n in dir() if not n.startswith("_")]
+__all__ = [n for n in dir() if not n.startswith("_")] + ["Planner"]
+
+
+def __getattr__(name: str):
+    """``jaxplace.Planner``, imported when first named (it stands on the file formats)."""
+    if name == "Planner":
+        from jaxplace.robot.online import Planner
+
+        return Planner
+    raise AttributeError(f"module 'jaxplace' has no attribute {name!r}")
 
 
 def _short_paths() -> None:

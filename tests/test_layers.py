@@ -117,10 +117,18 @@ def test_every_module_has_a_layer():
         layer(mod)  # KeyError names a module missing from LAYERS
 
 
+#: Up-imports the public face makes on purpose: ``jaxplace.Planner`` (the online
+#: planner of ``robot``), named lazily by the face's module ``__getattr__`` so that
+#: ``import jaxplace`` stays the planner core's import.
+FACE_LAZY = {"jaxplace.robot.online"}
+
+
 def test_imports_go_down_the_layers():
     bad = []
     for mod, targets in graph().items():
         for t in targets:
+            if mod == "jaxplace" and t in FACE_LAZY:
+                continue
             if layer(t) > layer(mod):
                 bad.append(f"{mod} (layer {layer(mod)}) imports {t} (layer {layer(t)})")
     assert not bad, "\n".join(bad)

@@ -307,17 +307,18 @@ def weigh(
     return Weighed(person_ok, robot, robot_ok, reach, bel, w, object_weights(bel, w, obj_help))
 
 
-def _plan(
-    params: Params,
+def decide(
     scene: Scene,
     fields: Fields,
-    model: Model,
-    obs: Observation,
-    n_max: int,
+    weighed: Weighed,
     candidates: Candidates | None = None,
     with_map: bool = True,
-):
-    person_ok, robot, robot_ok, reach, bel, w, a = weigh(params, scene, fields, model, obs, n_max)
+) -> tuple[Plan, Float[Array, "H W"] | None]:
+    """The target from the object weights (SPEC 9): the utility's maximum over the
+    cells of the robot's component (over ``candidates`` only, when given: the same
+    answer), the plan's status, and the utility map over those cells (0 elsewhere)
+    when ``with_map`` (static), else ``None``."""
+    person_ok, robot, robot_ok, reach, bel, w, a = weighed
     if candidates is None or with_map:
         u = utility_map(a, fields.inv_dist)
         in_reach = scene.free & (fields.label == fields.label[robot[0], robot[1]])
@@ -343,6 +344,19 @@ def _plan(
     if not with_map:
         return out, None
     return out, jnp.where(valid & in_reach, u, 0.0)
+
+
+def _plan(
+    params: Params,
+    scene: Scene,
+    fields: Fields,
+    model: Model,
+    obs: Observation,
+    n_max: int,
+    candidates: Candidates | None = None,
+    with_map: bool = True,
+):
+    return decide(scene, fields, weigh(params, scene, fields, model, obs, n_max), candidates, with_map)
 
 
 @entry_point(static_argnames=("n_max",))
