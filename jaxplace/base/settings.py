@@ -202,6 +202,12 @@ SETTINGS: dict[str, Setting] = {
         0.5, 0.0, 100.0, "m", "an interaction from a track alone: the person stays within this distance of an object ...", low_open=True
     ),
     "event_dwell": _perception(2.0, 0.0, 3600.0, "s", "... for at least this long", low_open=True),
+    "detection_debounce": _perception(
+        0.2, 0.0, 60.0, "s", "an interaction from keypoints: detections of one object must last at least this long"
+    ),
+    "keypoint_std": _perception(
+        0.02, 0.0, 1.0, "m", "std of a keypoint's position noise per axis (sets the torso yaw's variance)", low_open=True
+    ),
 }
 
 #: The closed loop's settings (``--set``, sweep grids, ``sim.settings.Protocol``).
