@@ -15,6 +15,7 @@ from jaxplace.base.settings import SETTINGS
 from jaxplace.core.params import FieldConfig, Params
 from jaxplace.evaluation import inputs, sweep, tune
 from jaxplace.formats import scenario
+from jaxplace.robot.perception import PerceptionSettings
 from jaxplace.sim import settings as sim_settings
 from jaxplace.sim.settings import Protocol, Sampling, SimParams, SimStatic
 
@@ -32,7 +33,8 @@ def test_every_setting_has_a_known_group_kind_type_and_a_default_in_range():
 
 
 @pytest.mark.parametrize(
-    "cls, group", [(Params, "planner"), (FieldConfig, "fields"), (SimParams, "sim"), (Sampling, "sampling")]
+    "cls, group",
+    [(Params, "planner"), (FieldConfig, "fields"), (SimParams, "sim"), (Sampling, "sampling"), (PerceptionSettings, "perception")],
 )
 def test_the_pytrees_are_the_declared_groups(cls, group):
     assert cls._fields == declared.keys(group)
