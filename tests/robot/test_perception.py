@@ -5,6 +5,8 @@ observations built from a keypoint sequence and the events of a track alone."""
 from __future__ import annotations
 
 import math
+import re
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -15,6 +17,7 @@ from jaxplace.robot import perception as pc
 from jaxplace.robot.perception import PerceptionSettings
 from jaxplace.robot.track import Interaction, TrackSample
 
+ROOT = Path(__file__).resolve().parents[2]
 WIDTH, HEIGHT = 0.4, 0.5  # m, shoulder and hip width, hip-to-shoulder height
 CENTRE = (1.5, -2.0, 1.2)  # m, where the synthetic torso stands (map frame)
 DEG = math.pi / 180
@@ -373,3 +376,12 @@ def test_track_events_report_a_stay_when_its_dwell_is_reached():
     assert wide[0] == Interaction(2.0, 0, 1)  # the stay starts at 0.0
     assert pc.track_events([], objects) == [] and pc.track_events(samples, np.zeros((0, 2))) == []
 
+
+# --------------------------------------------------------------------------- the page
+
+
+def test_the_python_example_of_docs_perception_runs():
+    text = (ROOT / "docs" / "perception.md").read_text()
+    blocks = re.findall(r"```python\n(.*?)```", text, re.S)
+    assert len(blocks) == 1
+    exec(compile(blocks[0], "docs/perception.md", "exec"), {})
