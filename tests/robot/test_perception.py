@@ -341,10 +341,12 @@ def test_the_debounce_drops_short_runs_of_detections():
 
 
 def test_observe_keypoints_checks_its_shapes_and_stamps():
+    """Wrong shapes are refused: by the function's own check (ValueError), or first by
+    the jaxtyping annotations where beartype checks them (TypeError)."""
     stamps, keypoints, _ = walk_turn_reach()
-    with pytest.raises(ValueError, match="keypoints"):
+    with pytest.raises((ValueError, TypeError), match="keypoints"):
         pc.observe_keypoints(stamps, keypoints[:, :5], OBJECTS)
-    with pytest.raises(ValueError, match="keypoints"):
+    with pytest.raises((ValueError, TypeError), match="keypoints"):
         pc.observe_keypoints(stamps[:-1], keypoints, OBJECTS)
     with pytest.raises(ValueError, match="increasing"):
         pc.observe_keypoints(stamps[::-1].copy(), keypoints, OBJECTS)
