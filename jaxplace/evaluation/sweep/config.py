@@ -8,7 +8,6 @@ import hashlib
 import itertools
 import json
 import math
-import re
 from pathlib import Path
 from typing import NamedTuple
 
@@ -16,7 +15,7 @@ from jaxplace.base.errors import InputError, Where
 from jaxplace.base.settings import MAX_TRAJECTORIES
 from jaxplace.evaluation import inputs
 from jaxplace.evaluation.pipeline import DEFAULT_TRAJECTORIES, INTERACTIONS
-from jaxplace.formats import jsonio
+from jaxplace.formats import jsonio, yamlio
 from jaxplace.formats.files import read_text
 from jaxplace.sim import settings as settings_mod
 from jaxplace.sim.metrics import METRICS
@@ -89,75 +88,14 @@ class Config(NamedTuple):
         }
 
 
-def _yaml_loader():
-    import yaml
-
-    class Loader(yaml.SafeLoader):
-        """PyYAML's safe loader, reading ``1e-3`` as a float as YAML 1.2 does, and an
-        integer of more than ``jsonio.MAX_INT_DIGITS`` digits as infinity, as the JSON
-        reader does (Python refuses to convert one of more than 4300 digits). Anchors
-        and aliases (``&name``, ``*name``, hence ``<<`` merges) are refused where the
-        parser meets them: a few lines of aliases of aliases ("billion laughs") stand
-        for a document of a billion values, which any walk over it would take hours on.
-        A key given twice in one mapping is an error, as in the JSON reader."""
-
-        def compose_node(self, parent, index):
-            event = self.peek_event()
-            if isinstance(event, yaml.AliasEvent):
-                what = f"alias *{event.anchor}"
-            elif getattr(event, "anchor", None) is not None:
-                what = f"anchor &{event.anchor}"
-            else:
-                return super().compose_node(parent, index)
-            raise yaml.composer.ComposerError(
-                None, None, f"{what}: YAML anchors and aliases are not allowed in a sweep config", event.start_mark
-            )
-
-        def construct_mapping(self, node, deep=False):
-            seen = set()
-            for key_node, _ in node.value:
-                if not isinstance(key_node, yaml.ScalarNode):
-                    continue
-                key = (key_node.tag, key_node.value)
-                if key in seen:
-                    raise yaml.constructor.ConstructorError(
-                        None, None, f"key {key_node.value!r} appears twice in one mapping", key_node.start_mark
-                    )
-                seen.add(key)
-            return super().construct_mapping(node, deep)
-
-        def construct_yaml_int(self, node):
-            text = self.construct_scalar(node)
-            if len(text.replace("_", "").lstrip("+-")) > jsonio.MAX_INT_DIGITS:
-                return float("-inf") if text.startswith("-") else float("inf")
-            return super().construct_yaml_int(node)
-
-    Loader.add_constructor("tag:yaml.org,2002:int", Loader.construct_yaml_int)
-
-    Loader.add_implicit_resolver(
-        "tag:yaml.org,2002:float",
-        re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
-        list("-+0123456789"),
-    )
-    return yaml, Loader
-
-
 def read_config(path) -> object:
-    """The parsed content of a config file: JSON for ``*.json``, else YAML (safe loader)."""
+    """The parsed content of a config file: JSON for ``*.json``, else YAML
+    (``formats.yamlio``)."""
     name = str(path)
     text = read_text(path, max_bytes=MAX_CONFIG_BYTES)
     if name.lower().endswith(".json"):
         return jsonio.loads(text, name)
-    yaml, loader = _yaml_loader()
-    try:
-        return yaml.load(text, Loader=loader)  # noqa: S506 (a SafeLoader subclass)
-    except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None)
-        at = f" at line {mark.line + 1} column {mark.column + 1}" if mark is not None else ""
-        what = getattr(e, "problem", None) or str(e).splitlines()[0]
-        raise InputError(f"invalid YAML{at}: {what}", file=name) from None
-    except RecursionError:
-        raise InputError("YAML nested too deeply", file=name) from None
+    return yamlio.loads(text, name)
 
 
 def _value(key: str, x, where: Where):
