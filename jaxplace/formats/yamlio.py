@@ -14,7 +14,9 @@ One reader for every YAML input: PyYAML's safe loader, with these changes:
   that the check of its field can name it.
 
 The text is read by ``files.read_text`` (a regular file, at most ``max_bytes``,
-UTF-8 with or without a byte-order mark).
+UTF-8 with or without a byte-order mark). ``dumps`` writes YAML that this reader
+reads back: PyYAML's safe dumper, keys in the order given, lists of scalars in flow
+style (``[x, y]``), no anchors (every value is written where it stands).
 """
 
 from __future__ import annotations
@@ -98,4 +100,15 @@ def read_yaml(path, *, max_bytes: int = MAX_BYTES) -> object:
     return loads(read_text(path, max_bytes=max_bytes), str(path))
 
 
-__all__ = ["MAX_BYTES", "loads", "read_yaml"]
+def dumps(obj) -> str:
+    """``obj`` (dicts, lists, strings, numbers, booleans, ``None``) as YAML (module doc)."""
+    import yaml
+
+    class Dumper(yaml.SafeDumper):
+        def ignore_aliases(self, data):
+            return True
+
+    return yaml.dump(obj, Dumper=Dumper, sort_keys=False, allow_unicode=True, default_flow_style=None, width=1000)
+
+
+__all__ = ["MAX_BYTES", "dumps", "loads", "read_yaml"]
