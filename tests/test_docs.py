@@ -35,7 +35,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
-COMMANDS = ("plan", "demo", "evaluate", "sweep", "tune", "convert-log", "convert-plan")
+COMMANDS = ("plan", "demo", "evaluate", "sweep", "tune", "convert-log", "convert-plan", "convert-map")
 #: A ``jaxplace`` command anywhere in a line (not ``import jaxplace``, ``jaxplace.sim``).
 MENTION = re.compile(r"(?<![\w./-])jaxplace\s+(?:" + "|".join(map(re.escape, COMMANDS)) + r"|--version|--help)\b")
 NOT_RUN = re.compile(r"^<!--\s*not run:\s*(\S.*?)\s*-->$")
@@ -248,6 +248,10 @@ def outputs_missing(argv: list[str], cwd: Path) -> list[str]:
         return _files(cwd / path.parent, names)
     if cmd == "convert-plan":
         return _files(cwd, [out] + ([_flag(argv, "--overlay")] if "--overlay" in argv else []))
+    if cmd == "convert-map":
+        if argv[1].lower().endswith(".json"):  # an environment written as a Nav2 map folder
+            return _files(cwd / out, ["map.yaml", "map.pgm", "objects.yaml"])
+        return _files(cwd, [out])
     return []
 
 

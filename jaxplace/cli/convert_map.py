@@ -69,7 +69,10 @@ def add_parser(subparsers):
         help="refuse if an object on a blocked cell would move farther than this to a free cell "
         f"(default {DEFAULT_MAX_SNAP}; map to environment only)",
     )
-    p.add_argument("--name", help="the environment's name (default: the map file's stem; map to environment only)")
+    p.add_argument(
+        "--name",
+        help="the environment's name (default: the objects file's name, else the map file's stem; map to environment only)",
+    )
     p.add_argument("--quiet", action="store_true", help="no report on stderr")
     p.set_defaults(func=run)
     return p

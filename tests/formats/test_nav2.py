@@ -411,3 +411,16 @@ def test_writer_and_reader_agree_on_an_environment_with_no_origin_and_no_names(t
     back = nav2.load_nav2_environment(tmp_path / "m" / "map.yaml", tmp_path / "m" / "objects.yaml")
     np.testing.assert_array_equal(back.free, env.free)
     assert back.obj_cell.tolist() == [[1, 1]] and back.origin == (0.0, 0.0) and back.obj_help is None
+
+
+def test_the_shipped_example_is_the_flat_written_as_a_robot_map():
+    """``examples/robot/`` is what docs/robot.md says made it: the flat of
+    ``examples/own_home/home.json`` at the origin (-2, -1.5) as a 0.05 m map."""
+    from tests.fixtures import ROOT
+
+    env = load_environment(ROOT / "examples" / "own_home" / "home.json")
+    files = nav2.nav2_files(replace(env, origin=(-2.0, -1.5)), resolution=0.05)
+    folder = ROOT / "examples" / "robot"
+    assert sorted(os.listdir(folder)) == sorted(files)
+    for name, data in files.items():
+        assert (folder / name).read_bytes() == (data.encode() if isinstance(data, str) else data), name

@@ -1,5 +1,6 @@
 """Property tests of the readers every input goes through (``formats.files.decode_text``,
-``formats.jsonio.loads``, the sweep config's YAML reader, ``formats.tables.parse_rows``):
+``formats.jsonio.loads``, ``formats.yamlio.loads``, ``formats.tables.parse_rows``) and the
+robot map file's checks (``formats.nav2.parse_map_info``):
 any bytes, and documents mutated from valid ones, are either read or refused with an
 ``InputError`` (the CLI's one-line error, exit status 2), never another exception.
 
@@ -17,7 +18,7 @@ from hypothesis import strategies as st
 
 from jaxplace.base.errors import InputError
 from jaxplace.evaluation.sweep import config as sweep_config
-from jaxplace.formats import jsonio, tables
+from jaxplace.formats import jsonio, nav2, tables, yamlio
 from jaxplace.formats.files import UTF8_BOM, decode_text
 from tests.fixtures import ROOT
 
@@ -34,6 +35,7 @@ PROPERTY = settings(
 ENV_JSON = (ROOT / "examples" / "own_home" / "home.json").read_bytes()
 SWEEP_YAML = (ROOT / "examples" / "sweep.yaml").read_bytes()
 LOG_CSV = (ROOT / "examples" / "own_home" / "log.csv").read_bytes()
+MAP_YAML = (ROOT / "examples" / "robot" / "map.yaml").read_bytes()
 
 #: Pieces a hostile or broken file is made of: JSON/YAML syntax, huge and odd numbers,
 #: aliases, byte-order marks, bytes that are not UTF-8, quotes that never close.
@@ -86,6 +88,18 @@ def test_json_is_read_or_refused(data):
 @given(st.one_of(mutated(SWEEP_YAML), st.binary(max_size=200)))
 def test_yaml_is_read_or_refused(tmp_path_factory, data):
     read_or_refuse(lambda d: yaml_of(d, tmp_path_factory.mktemp("y")), data)
+
+
+def map_of(data: bytes):
+    return nav2.parse_map_info(yamlio.loads(decode_text(data, "map.yaml"), "map.yaml"), "map.yaml")
+
+
+@PROPERTY
+@given(st.one_of(mutated(MAP_YAML), st.binary(max_size=200)))
+def test_a_robot_map_file_is_read_or_refused(data):
+    info = read_or_refuse(map_of, data)
+    if info is not None:
+        assert 0 <= info.free_thresh < info.occupied_thresh <= 1 and info.mode in nav2.MODES
 
 
 @PROPERTY
