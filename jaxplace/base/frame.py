@@ -31,11 +31,20 @@ class MapFrame(NamedTuple):
 
 
 def cell_of(frame: MapFrame, x, y):
-    """``(row, col)`` of the cell holding the metric point ``(x, y)`` (floats, as
-    arrays of the inputs' kind; floor them for indices; may lie off the grid)."""
+    """Fractional ``(row, col)`` of the metric point ``(x, y)``: the cell ``(r, c)``
+    holds the points with ``row`` in ``(r, r + 1]`` and ``col`` in ``[c, c + 1)``
+    (``index_of``). Floats, of the inputs' kind; may lie off the grid."""
     col = (x - frame.origin_x) / frame.resolution
     row = frame.height - (y - frame.origin_y) / frame.resolution
     return row, col
+
+
+def index_of(frame: MapFrame, x, y):
+    """``(row, col)`` of the cell holding the metric point ``(x, y)`` (module doc: a
+    cell holds its lower and left edges, as Nav2's map_server), as whole-valued
+    floats of the inputs' kind (cast them to ints); may lie off the grid."""
+    row, col = cell_of(frame, x, y)
+    return -((-row) // 1) - 1, col // 1
 
 
 def centre_of(frame: MapFrame, row, col):
@@ -60,4 +69,4 @@ def yaw_of_theta(theta):
     return wrap(-theta)
 
 
-__all__ = ["MapFrame", "cell_of", "centre_of", "theta_of_yaw", "wrap", "yaw_of_theta"]
+__all__ = ["MapFrame", "cell_of", "centre_of", "index_of", "theta_of_yaw", "wrap", "yaw_of_theta"]

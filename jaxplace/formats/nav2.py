@@ -95,7 +95,7 @@ from typing import NamedTuple
 import numpy as np
 
 from jaxplace.base.errors import InputError, Where
-from jaxplace.base.frame import MapFrame, cell_of, centre_of
+from jaxplace.base.frame import MapFrame, cell_of, centre_of, index_of
 from jaxplace.core.interaction import CLASSES, default_help
 from jaxplace.formats import yamlio
 from jaxplace.formats.environment import (
@@ -367,9 +367,9 @@ def _place(xy, where: Where, frame: MapFrame, free: np.ndarray, extent: tuple[fl
             f"y in [{y0:g}, {y0 + extent[1]:g}))"
         )
     row_f, col_f = cell_of(frame, x, y)
-    # a cell holds its lower and left edges (as map_server's world-to-map floors)
-    r = min(max(math.ceil(row_f) - 1, 0), free.shape[0] - 1)
-    c = min(max(math.floor(col_f), 0), free.shape[1] - 1)
+    ri, ci = index_of(frame, x, y)  # a cell holds its lower and left edges, as map_server's world-to-map
+    r = min(max(int(ri), 0), free.shape[0] - 1)
+    c = min(max(int(ci), 0), free.shape[1] - 1)
     if free[r, c]:
         return (r, c), 0.0
     reach = max_snap / frame.resolution + 1.0

@@ -255,8 +255,8 @@ def cell_at(known: Known, xy: Float[Array, "2"]) -> Int[Array, "2"]:
     """The cell holding a map-frame point (``base.frame``); (-1, -1) for NaN."""
     h = known.scene.free.shape[0]
     f = frames.MapFrame(known.scene.resolution, h, known.origin[0], known.origin[1])
-    row, col = frames.cell_of(f, xy[0], xy[1])
-    cell = jnp.stack([jnp.floor(row), jnp.floor(col)])
+    row, col = frames.index_of(f, xy[0], xy[1])
+    cell = jnp.stack([row, col])
     ok = jnp.isfinite(cell).all()
     return jnp.where(ok, jnp.clip(cell, -1, 1 << 20), -1).astype(jnp.int32)
 

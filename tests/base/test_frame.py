@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from jaxplace.base.frame import MapFrame, cell_of, centre_of, theta_of_yaw, wrap, yaw_of_theta
+from jaxplace.base.frame import MapFrame, cell_of, centre_of, index_of, theta_of_yaw, wrap, yaw_of_theta
 
 FRAME = MapFrame(resolution=0.5, height=4, origin_x=-1.0, origin_y=2.0)
 
@@ -63,3 +63,16 @@ def test_cell_centres_land_in_their_cells():
     np.testing.assert_allclose(c, cols + 0.5, atol=1e-12)
     np.testing.assert_allclose(x[0, 0], FRAME.origin_x + 0.25)
     np.testing.assert_allclose(y[-1, 0], FRAME.origin_y + 0.25)
+
+
+def test_a_cell_holds_its_lower_and_left_edges():
+    f = MapFrame(0.25, 10, -2.0, 3.0)
+    for row, col in [(0, 0), (9, 0), (4, 7)]:
+        x_left = f.origin_x + col * f.resolution
+        y_low = f.origin_y + (f.height - 1 - row) * f.resolution
+        assert index_of(f, x_left, y_low) == (row, col)
+        assert index_of(f, x_left + 0.2499, y_low + 0.2499) == (row, col)
+        assert index_of(f, x_left - 1e-9, y_low) == (row, col - 1)
+        assert index_of(f, x_left, y_low - 1e-9) == (row + 1, col)
+    rows, cols = index_of(f, np.array([-2.0, -1.9]), np.array([5.4, 5.4]))
+    assert rows.tolist() == [0.0, 0.0] and cols.tolist() == [0.0, 0.0]
