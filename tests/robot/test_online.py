@@ -214,3 +214,17 @@ def test_bad_input_is_refused(env, fresh):
     with pytest.raises(ValueError, match="goal_margin: must be >= 0"):
         fresh.settings = {"goal_margin": -1.0}
     assert MAX_TRACK_SAMPLES >= 16 and OnlineSettings()._fields
+
+
+def test_the_planner_example_of_the_robot_page_runs():
+    import re
+
+    from tests.fixtures import ROOT
+
+    text = (ROOT / "docs" / "robot.md").read_text()
+    blocks = [b for b in re.findall(r"```python\n(.*?)```", text, re.S) if "jp.Planner" in b]
+    assert len(blocks) == 1
+    names: dict = {}
+    exec(compile(blocks[0], "docs/robot.md", "exec"), names)
+    u = names["u"]
+    assert u.status == "ok" and u.new_goal and u.goal is not None and u.last_object >= 0 and len(u.path) > 1

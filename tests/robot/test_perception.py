@@ -383,7 +383,7 @@ def test_track_events_report_a_stay_when_its_dwell_is_reached():
 
 
 def test_the_python_example_of_docs_perception_runs():
-    text = (ROOT / "docs" / "perception.md").read_text()
-    blocks = re.findall(r"```python\n(.*?)```", text, re.S)
+    text = (ROOT / "docs" / "robot.md").read_text()
+    blocks = [b for b in re.findall(r"```python\n(.*?)```", text, re.S) if "from jaxplace.robot import perception" in b]
     assert len(blocks) == 1
-    exec(compile(blocks[0], "docs/perception.md", "exec"), {})
+    exec(compile(blocks[0], "docs/robot.md", "exec"), {})
