@@ -130,6 +130,14 @@ def _stage_one(interaction, obj_class, obj_valid):
     return _normalise_rows(base, pair_valid.astype(jnp.float32)), pair_valid
 
 
+def class_level_base(
+    interaction: Float[Array, "17 17"], obj_class: Int[Array, " K"], obj_valid: Bool[Array, " K"]
+) -> tuple[Float[Array, "K K"], Bool[Array, "K K"]]:
+    """The first stage of SPEC 4: ``T`` among the valid objects before reachability
+    (rows normalised), and the pairs it is defined on (valid, ``i != j``)."""
+    return _stage_one(interaction, obj_class, obj_valid)
+
+
 def transition_operator(
     interaction: Float[Array, "17 17"],
     obj_class: Int[Array, " K"],
@@ -138,6 +146,13 @@ def transition_operator(
 ) -> TransitionOperator:
     """The same ``T`` as ``object_transition``, as a ``TransitionOperator``."""
     base, _ = _stage_one(interaction, obj_class, obj_valid)
+    return base_operator(base, obj_valid, obj_reach)
+
+
+def base_operator(base: Float[Array, "K K"], obj_valid: Bool[Array, " K"], obj_reach: Bool[Array, " K"]) -> TransitionOperator:
+    """The second stage of SPEC 4 (restrict to the reachable objects, renormalise,
+    uniform fallback) over a first-stage ``base`` (SPEC's class-level one, or a
+    learned object-level one), as a ``TransitionOperator``."""
     reach = obj_reach & obj_valid
     mass = jnp.dot(base, reach.astype(base.dtype), precision=jax.lax.Precision.HIGHEST)
     others = reach.sum().astype(base.dtype) - reach.astype(base.dtype)  # reachable j != i

@@ -30,6 +30,7 @@ from jaxplace.core import geodesic
 from jaxplace.core.belief import belief_sequence, first_belief_log, help_weights, log_likelihood, prior
 from jaxplace.core.candidates import Candidates, select_candidate
 from jaxplace.core.interaction import NUM_CLASSES, default_help, transition_operator, uniform_interaction
+from jaxplace.core.next_object import NextObject, transition_and_prior
 from jaxplace.core.params import N_MAX, FieldConfig, Params, Temperatures
 from jaxplace.core.utility import inverse_distance, object_weights, select_target, utility_map
 
@@ -46,10 +47,13 @@ class Scene(NamedTuple):
 
 
 class Model(NamedTuple):
-    """Prior knowledge: the interaction model and which classes need help."""
+    """Prior knowledge: the interaction model and which classes need help; and, when
+    given, the object-level next-object model (``core.next_object``, docs/model.md
+    section 13) that replaces SPEC 4's class-level ``T``."""
 
     interaction: Float[Array, "17 17"]  # I[a, b] = I(class b | class a)
     help: Bool[Array, " 17"]  # h per class
+    next: NextObject | None = None  # object-level terms over T; None: SPEC's T (the default path)
 
 
 class Fields(NamedTuple):
@@ -71,6 +75,8 @@ class Observation(NamedTuple):
     last_object: Int[Array, ""]  # index of the last object used; -1 unknown
     last_class: Int[Array, ""]  # class of the last object if only that is known; -1
     robot_cell: Int[Array, "2"]  # robot (row, col); (-1, -1) if not given
+    prev_object: Int[Array, ""] | None = None  # the object used before the last one (-1 unknown); None: not observed
+    clock: Float[Array, ""] | None = None  # time of day, s since midnight (NaN unknown); None: not observed
 
 
 #: ``Plan.status`` codes: why a plan is invalid (the first reason that applies).
@@ -96,12 +102,14 @@ def default_model() -> Model:
     return Model(jnp.asarray(uniform_interaction(), jnp.float32), jnp.asarray(default_help()))
 
 
-def make_model(interaction=None, help=None) -> Model:
+def make_model(interaction=None, help=None, next=None) -> Model:
+    """A ``Model``: ``I`` (default uniform), help flags per class (default SPEC 3's)
+    and, optionally, a ``NextObject`` (``core.next_object``)."""
     i = uniform_interaction() if interaction is None else np.asarray(interaction)
     h = default_help() if help is None else np.asarray(help, bool)
     if i.shape != (NUM_CLASSES, NUM_CLASSES) or h.shape != (NUM_CLASSES,):
         raise ValueError("make_model: interaction must be 17x17 and help [17]")
-    return Model(jnp.asarray(i, jnp.float32), jnp.asarray(h))
+    return Model(jnp.asarray(i, jnp.float32), jnp.asarray(h), next)
 
 
 def make_scene(free, resolution, obj_cell, obj_class, obj_valid=None, obj_help=None) -> Scene:
@@ -131,7 +139,11 @@ def object_help(scene: Scene, model: Model) -> Bool[Array, " K"]:
     return jnp.where(scene.obj_help >= 0, scene.obj_help > 0, by_class) & scene.obj_valid
 
 
-def make_observation(cell, theta, speed, last_object=-1, last_class=-1, robot_cell=None) -> Observation:
+def make_observation(
+    cell, theta, speed, last_object=-1, last_class=-1, robot_cell=None, prev_object=None, clock=None
+) -> Observation:
+    """An ``Observation`` from host or device values; ``prev_object`` and ``clock``
+    (the context of a ``NextObject`` model) stay ``None`` unless given."""
     rc = (-1, -1) if robot_cell is None else robot_cell
     return Observation(
         jnp.asarray(cell, jnp.int32),
@@ -140,6 +152,8 @@ def make_observation(cell, theta, speed, last_object=-1, last_class=-1, robot_ce
         jnp.asarray(last_object, jnp.int32),
         jnp.asarray(last_class, jnp.int32),
         jnp.asarray(rc, jnp.int32),
+        None if prev_object is None else jnp.asarray(prev_object, jnp.int32),
+        None if clock is None else jnp.asarray(clock, jnp.float32),
     )
 
 
@@ -297,11 +311,16 @@ def weigh(
     d_h = fields.dist[:, person[0], person[1]]
     theta_opt = fields.heading[:, person[0], person[1]]
     reach = scene.obj_valid & jnp.isfinite(d_h) & person_ok
-    transition = transition_operator(model.interaction, scene.obj_class, scene.obj_valid, reach)
     obj_help = object_help(scene, model)
-
     log_lik = log_likelihood(params, d_h, theta_opt, obs.theta, obs.speed, reach, temps)
-    pri = prior(transition, model.interaction, scene.obj_class, scene.obj_valid, reach, obs.last_object, obs.last_class)
+    if model.next is None:  # SPEC 4's class-level T
+        transition = transition_operator(model.interaction, scene.obj_class, scene.obj_valid, reach)
+        pri = prior(transition, model.interaction, scene.obj_class, scene.obj_valid, reach, obs.last_object, obs.last_class)
+    else:  # the object-level model (docs/model.md section 13)
+        transition, pri = transition_and_prior(
+            model.next, model.interaction, scene.obj_class, scene.obj_valid, reach,
+            obs.last_object, obs.last_class, obs.prev_object, obs.clock, prior,
+        )
     bel = belief_sequence(first_belief_log(log_lik, pri, reach), transition, n_max)
     w = help_weights(bel, reach, obj_help, params.sig_k, None if temps is None else temps.tau_w)
     return Weighed(person_ok, robot, robot_ok, reach, bel, w, object_weights(bel, w, obj_help))

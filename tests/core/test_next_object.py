@@ -1,0 +1,93 @@
+"""The object-level next-object model (``core.next_object``): with a zero residual and
+no context it is SPEC's ``T`` to float32 rounding, and the planner's plans are the
+default path's; counted terms equal hand counts; the context terms act only where the
+observation has the field."""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxplace.core import next_object as no
+from jaxplace.core.belief import prior
+from jaxplace.core.interaction import learn_interaction, object_transition, transition_operator
+from jaxplace.core.params import Params
+from jaxplace.core.planner import make_model, make_observation, plan_states, prepare
+from jaxplace.envs import load_builtin
+from jaxplace.formats.environment import to_scene
+
+CLASSES = np.array([0, 3, 3, 4, 10, 15], np.int32)  # bed, two bottles, a cup, a chair, a washbasin
+INTERACTION = learn_interaction([["bed", "bottle", "cup", "chair"], ["cup", "bottle", "washbasin", "bed"]], alpha=0.5)
+
+
+def _args(reach):
+    k = len(CLASSES)
+    return jnp.asarray(INTERACTION, jnp.float32), jnp.asarray(CLASSES), jnp.ones(k, bool), jnp.asarray(reach)
+
+
+@pytest.mark.parametrize("reach", [[1, 1, 1, 1, 1, 1], [1, 0, 1, 1, 0, 1]])
+def test_zero_residual_and_no_context_is_specs_t(reach):
+    i, cls, valid, r = _args(np.array(reach, bool))
+    spec = np.asarray(object_transition(i, cls, valid, r))
+    op, _ = no.transition_and_prior(no.zero_model(len(CLASSES)), i, cls, valid, r, jnp.asarray(2), jnp.asarray(-1), None, None, prior)
+    np.testing.assert_allclose(np.asarray(no.transition_matrix(op)), spec, rtol=2e-6, atol=1e-7)
+    for last, last_class in [(2, -1), (-1, 4), (-1, -1)]:
+        want = prior(transition_operator(i, cls, valid, r), i, cls, valid, r, jnp.asarray(last), jnp.asarray(last_class))
+        _, got = no.transition_and_prior(
+            no.zero_model(len(CLASSES)), i, cls, valid, r, jnp.asarray(last), jnp.asarray(last_class), jnp.asarray(0), jnp.asarray(3600.0), prior
+        )
+        np.testing.assert_allclose(np.asarray(got), np.asarray(want), rtol=2e-6, atol=1e-7)
+
+
+def test_counted_terms_equal_hand_counts():
+    seqs = [[0, 1, 1, 3, 0], [0, 1, 3], [2, 3, 0, 1]]  # repeats merged: 0 1 3 0 | 0 1 3 | 2 3 0 1
+    s = 2.0
+    m = no.count_model(seqs, INTERACTION, CLASSES, strength=s, second=True, clock_bins=2, clocks=[3600.0, 50000.0, 7200.0])
+    i, cls, valid, r = _args(np.ones(len(CLASSES), bool))
+    base, pairs = no.learned_base(m, i, cls, valid)
+    t0 = np.asarray(object_transition(i, cls, valid, r), np.float64)
+    # first order after object 0: left 3 times, each time to object 1
+    n = np.zeros(len(CLASSES))
+    n[1] = 3.0
+    np.testing.assert_allclose(np.asarray(base[0]), (n + s * t0[0]) / (3 + s), rtol=1e-5)
+    n3 = np.zeros(len(CLASSES))
+    n3[0] = 2.0
+    np.testing.assert_allclose(np.asarray(base[3]), (n3 + s * t0[3]) / (2 + s), rtol=1e-5)
+    # second order after (1, 3): followed by 0 once (0 1 3 0), never seen after 0 1 3 | end
+    p1 = np.asarray(base[3], np.float64)
+    want2 = (np.eye(len(CLASSES))[0] + s * p1) / (1 + s)
+    row = no.first_row(m, base, pairs, jnp.asarray(t0, jnp.float32), jnp.asarray(3), jnp.asarray(1), None)
+    np.testing.assert_allclose(np.asarray(row), want2, rtol=1e-5)
+    # the clock: transitions of the sequences starting before noon (bin 0 of 2): the
+    # first and the third, each with 3 -> 0
+    n0 = np.zeros(len(CLASSES))
+    n0[0] = 2.0
+    want_c = (n0 + s * p1) / (2 + s)
+    row = no.first_row(m, base, pairs, jnp.asarray(t0, jnp.float32), jnp.asarray(3), None, jnp.asarray(7200.0))
+    np.testing.assert_allclose(np.asarray(row), want_c, rtol=1e-5)
+    row = no.first_row(m, base, pairs, jnp.asarray(t0, jnp.float32), jnp.asarray(3), jnp.asarray(-1), jnp.asarray(np.nan))
+    np.testing.assert_allclose(np.asarray(row), p1, rtol=1e-5)  # neither context observed: first order
+
+
+def test_the_planner_with_a_zero_model_plans_as_the_default_path():
+    env = load_builtin("apartment")
+    scene = to_scene(env)
+    fields = prepare(scene)
+    rng = np.random.default_rng(0)
+    free = np.argwhere(env.free)
+    n = 24
+    obs = make_observation(
+        free[rng.integers(0, len(free), n)],
+        rng.uniform(-3, 3, n).astype(np.float32),
+        rng.uniform(0, 1.5, n).astype(np.float32),
+        rng.integers(-1, env.num_objects, n),
+        np.full(n, -1),
+        np.broadcast_to(free[0], (n, 2)),
+    )
+    spec = make_model(INTERACTION)
+    learned = make_model(INTERACTION, next=no.zero_model(env.num_objects))
+    a = plan_states(Params().as_arrays(), scene, fields, spec, obs)
+    b = plan_states(Params().as_arrays(), scene, fields, learned, obs)
+    np.testing.assert_array_equal(np.asarray(a.target), np.asarray(b.target))
+    np.testing.assert_allclose(np.asarray(a.belief), np.asarray(b.belief), rtol=1e-5, atol=1e-6)
