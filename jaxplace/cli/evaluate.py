@@ -100,7 +100,7 @@ def run(args) -> int:
     from jaxplace.formats.files import check_output_dir, output_lock, write_folder
 
     approaches = inputs.approaches(args.approaches)
-    from_file = {} if args.params is None else inputs.params_file(args.params)
+    from_file, model_file = ({}, None) if args.params is None else inputs.params_with_model(args.params)
     values = {**from_file, **inputs.overrides(args.set)}
     check_output_dir(args.out, OUTPUT_FILES)
     inputs.check_work(args.trajectories, approaches)
@@ -117,6 +117,7 @@ def run(args) -> int:
         chunk=args.chunk,
         progress=not args.quiet,
         devices=mesh.size,
+        next_model=model_file,
     )
     env_pairs = list(zip(envs, labels))
     # one run writes OUT at a time (process 0 of a multi-process run: it alone writes it)
@@ -129,6 +130,8 @@ def run(args) -> int:
             ev = evaluate(env_pairs, data.trajectories, args.seed, approaches, **kw)
         if args.params is not None:
             ev.record["params_file"] = {"path": args.params, "values": from_file}
+            if model_file is not None:
+                ev.record["params_file"]["next_model"] = {"path": model_file.path, "fit": model_file.header["fit"]}
         files = output_files(ev)
         write_folder(args.out, files)
     if not args.quiet:

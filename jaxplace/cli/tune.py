@@ -38,6 +38,7 @@ from jaxplace.evaluation.tune import (
     DEFAULT_TEST_TRAJECTORIES,
     DEFAULT_TRAJECTORIES,
     GENERATED_HOMES,
+    NEXT_METHODS,
     OBJECTIVES,
 )
 
@@ -107,6 +108,23 @@ def add_parser(subparsers):
         metavar="S_PER_M",
         help="assistance objective: seconds added per metre travelled (default 0.01)",
     )
+    p.add_argument(
+        "--next",
+        choices=NEXT_METHODS,
+        default="none",
+        help="the object-level next-object model (docs/next-object.md): none (SPEC's class-level T, the default), "
+        "counted (the training days' transitions, backing off to T) or decision (its residual fitted with the "
+        "eight parameters on the assistance objective, drawn towards the counted one); needs --trajectories real",
+    )
+    p.add_argument(
+        "--next-strength", type=positive, default=5.0, help="pseudo-count of the counted model's backoff (default 5)"
+    )
+    p.add_argument(
+        "--next-penalty",
+        type=non_negative,
+        default=0.01,
+        help="decision: weight of the mean squared logit distance to the counted model (default 0.01)",
+    )
     cli_args.add_dynamics(p, " of the exact closed-loop checks and Table I (the surrogate's soft robot is the same for both)")
     cli_args.add_devices(p, "the training and validation data (data-parallel gradients)")
     cli_args.add_out(p, DEFAULT_OUT)
@@ -141,6 +159,9 @@ def config_of(args):
         seed=args.seed,
         fit=base.fit._replace(steps=args.steps, learning_rate=args.learning_rate),
         surrogate=AssistanceSettings(travel_weight=args.travel_weight),
+        next=args.next,
+        next_strength=args.next_strength,
+        next_penalty=args.next_penalty,
     )
 
 
@@ -203,13 +224,13 @@ def _run(args, config) -> int:
         for b in bars:
             b.close()
     files = output_files(res, loss_png(res.fit.history, res.fit.best_step))
-    write_folder(args.out, files)
+    write_folder(args.out, files, OUTPUT_FILES)
     if os.path.lexists(ckpt_path):
         os.remove(ckpt_path)  # the outputs are whole: the run is over
     if not args.quiet:
         print(res.table_markdown)
         print("tuned parameters: " + ", ".join(f"{k}={v:.4g}" for k, v in res.values.items()))
-        print(f"wrote {', '.join(os.path.join(args.out, f) for f in OUTPUT_FILES)}", file=sys.stderr)
+        print(f"wrote {', '.join(os.path.join(args.out, f) for f in files)}", file=sys.stderr)
     return 0
 
 

@@ -96,6 +96,41 @@ def params_file(path) -> dict:
     return load_params_file(path)
 
 
+class NextModelFile(NamedTuple):
+    """A next-object model file, read (``formats.next_model``)."""
+
+    path: str
+    header: dict
+    model: object  # core.next_object.NextObject
+
+
+def params_with_model(path) -> tuple[dict, NextModelFile | None]:
+    """``params_file``'s values and the next-object model its ``next_model`` key names
+    (``jaxplace tune --next``), read and checked; ``None`` without one."""
+    from jaxplace.formats import next_model
+    from jaxplace.formats.scenario import load_params_with_model
+
+    values, model_path = load_params_with_model(path)
+    if model_path is None:
+        return values, None
+    header, nxt = next_model.load(model_path)
+    return values, NextModelFile(str(model_path), header, nxt)
+
+
+def next_model_for(f: NextModelFile, envs: list[Environment], num_objects: int):
+    """The model of ``f`` for the one environment of an evaluation (padded to the
+    world's objects); ``InputError`` for several environments or another home."""
+    from jaxplace.formats import next_model
+
+    if len(envs) != 1:
+        raise InputError(
+            f"an object-level model belongs to one home ({f.header['environment']!r}); "
+            f"the evaluation has {len(envs)} environments",
+            file=f.path,
+        )
+    return next_model.for_environment(f.header, f.model, envs[0], Where(file=f.path), num_objects)
+
+
 def protocol(
     values: dict | None = None, envs: list[Environment] | None = None, base: Protocol = Protocol()
 ) -> Protocol:
@@ -468,6 +503,9 @@ __all__ = [
     "named_training",
     "overrides",
     "params_file",
+    "params_with_model",
+    "next_model_for",
+    "NextModelFile",
     "protocol",
     "recordings",
     "training",

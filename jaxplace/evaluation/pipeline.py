@@ -81,6 +81,7 @@ def setup(
     protocol: Protocol | None = None,
     training=None,
     interaction=None,
+    next_model=None,
 ) -> Setup:
     """The stages of an evaluation before the closed loop (arguments as ``evaluate``):
     checked environments, training sequences and ``I``, the world's tables, the
@@ -105,6 +106,8 @@ def setup(
     model = make_model(i_matrix)
     t_setup = time.perf_counter()
     world, _ = build_world(env_list, field_config=protocol.fields)
+    if next_model is not None:  # the object-level model of its home (docs/model.md section 13)
+        model = model._replace(next=inputs.next_model_for(next_model, env_list, int(np.asarray(world.obj_class).shape[-1])))
     tables = [host_tables(world, e) for e in range(len(env_list))]
     jax.block_until_ready(world)
     t_world = time.perf_counter()
@@ -294,6 +297,7 @@ def evaluate(
     chunk: int = 128,
     progress: bool = False,
     devices: int | None = None,
+    next_model=None,
 ) -> Evaluation:
     """Run the evaluation without writing anything. Raises ``InputError`` for bad input.
 
@@ -310,13 +314,14 @@ def evaluate(
     ``settings.protocol()``). ``inputs.data`` resolves the command line's
     ``--trajectories``/``--train``/``--interaction`` into these arguments.
     ``devices``: local devices the trajectories are sharded over (default all; the
-    results do not depend on it).
+    results do not depend on it). ``next_model``: a next-object model file
+    (``inputs.next_model_file``, on one environment: the one it was fitted on).
     """
     from jaxplace.base import devices as devices_mod
 
     t0 = time.perf_counter()
     approaches = inputs.approaches(None) if approaches is None else tuple(approaches)
-    su = setup(envs, trajectories, seed, protocol=protocol, training=training, interaction=interaction)
+    su = setup(envs, trajectories, seed, protocol=protocol, training=training, interaction=interaction, next_model=next_model)
     mesh = devices_mod.local_mesh(devices)
     t_sim0 = time.perf_counter()
     result = run_loop(su, approaches, seed, dynamics=dynamics, chunk=chunk, progress=progress, devices=mesh.size)

@@ -59,6 +59,7 @@ def evaluate_share(
     chunk: int = 128,
     progress: bool = False,
     devices: int | None = None,
+    next_model=None,
 ) -> Evaluation | None:
     """This process's share of the evaluation (module doc; arguments as
     ``pipeline.evaluate``); process 0 returns the merged ``Evaluation``, the others
@@ -67,7 +68,7 @@ def evaluate_share(
 
     t0 = time.perf_counter()
     mesh = devices_mod.local_mesh(devices)
-    su = setup(envs, trajectories, seed, protocol=protocol, training=training, interaction=interaction)
+    su = setup(envs, trajectories, seed, protocol=protocol, training=training, interaction=interaction, next_model=next_model)
     part = devices_mod.process_slice(len(su.trajectories.env), processes)
     result = run_loop(
         su, approaches, seed, dynamics=dynamics, chunk=chunk, progress=progress, devices=mesh.size, part=part

@@ -396,6 +396,8 @@ class AssistanceSettings(NamedTuple):
 
 def _plans(values, data: EnvData, stream: Stream, model: Model, temps: Temperatures, n_max: int, base: Params):
     params = planner_params(values, base)
+    if "next" in values:  # a fitted next-object model (core.next_object) in place of the inputs'
+        model = model._replace(next=values["next"])
 
     def one(o):
         return soft_plan(params, data.scene, data.fields, model, o, temps, data.cand, values["eps_d"], n_max)
@@ -517,7 +519,9 @@ def inputs_of(
 
 def objective(values: dict, inp: Inputs, *, kind: str, n_max: int) -> Objective:
     """The objective ``kind`` of a setting (``{key: scalar}``: ``Params`` fields and
-    ``eps_d``) on a split; differentiable in the values (``kind``, ``n_max`` static)."""
+    ``eps_d``; and optionally ``"next"``, a ``core.next_object.NextObject`` planned
+    with instead of the inputs' model) on a split; differentiable in the values
+    (``kind``, ``n_max`` static)."""
     num_trajectories = inp.trajectories.shape[0]
     plans = jax.vmap(lambda d, s: _plans(values, d, s, inp.model, inp.temps, n_max, inp.base))(inp.data, inp.stream)
     nll, top1, top3 = _prediction_terms(plans.belief, inp.stream)

@@ -44,7 +44,7 @@ from jaxplace.core.interaction import (
 )
 from jaxplace.core.params import N_MAX, PARAM_NAMES, FieldConfig, Params
 from jaxplace.formats.environment import Environment, parse_cell, parse_class, parse_environment
-from jaxplace.formats.jsonio import as_dict, check_keys, describe, number, read_json, require, setting
+from jaxplace.formats.jsonio import as_dict, as_str, check_keys, describe, number, read_json, require, setting
 
 #: Keys a scenario adds to the environment format.
 SCENARIO_KEYS = ("human", "robot", "interaction_model", "help", "params")
@@ -186,11 +186,24 @@ def _check_map_lengths(params: dict, config: FieldConfig, env: Environment, wher
 def load_params_file(path) -> dict:
     """A parameters file (``jaxplace tune``'s ``params.json``, for ``--params``): a JSON
     object with keys of a scenario's ``params``, each value checked. Returns the
-    overrides ``{key: value}``; ``InputError`` naming the file and the key otherwise."""
+    overrides ``{key: value}``; ``InputError`` naming the file and the key otherwise.
+    Its ``next_model`` key (``params_next_model``) is not a setting and is left out."""
+    return load_params_with_model(path)[0]
+
+
+def load_params_with_model(path) -> tuple[dict, Path | None]:
+    """``load_params_file``'s overrides and the path of the next-object model file its
+    ``next_model`` key names (relative to the parameters file's folder), or ``None``."""
     where = Where(file=str(path))
     obj = as_dict(read_json(Path(path)), where)
-    check_keys(obj, PARAMS_KEYS, where)
-    return {key: _param_value(key, value, where.at(key)) for key, value in obj.items()}
+    check_keys(obj, PARAMS_KEYS + ("next_model",), where)
+    model = None
+    if "next_model" in obj:
+        name = as_str(obj["next_model"], where.at("next_model"))
+        if not name:
+            raise where.at("next_model").error("must name a file")
+        model = Path(path).parent / name
+    return {key: _param_value(key, value, where.at(key)) for key, value in obj.items() if key != "next_model"}, model
 
 
 def parse_scenario(
@@ -297,6 +310,7 @@ __all__ = [
     "InputError",
     "Scenario",
     "load_params_file",
+    "load_params_with_model",
     "load_scenarios",
     "parse_interaction_model",
     "parse_params",

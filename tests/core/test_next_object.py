@@ -91,3 +91,34 @@ def test_the_planner_with_a_zero_model_plans_as_the_default_path():
     b = plan_states(Params().as_arrays(), scene, fields, learned, obs)
     np.testing.assert_array_equal(np.asarray(a.target), np.asarray(b.target))
     np.testing.assert_allclose(np.asarray(a.belief), np.asarray(b.belief), rtol=1e-5, atol=1e-6)
+
+
+def test_gradients_of_the_residual_equal_central_differences_through_the_relaxed_planner():
+    import jax
+
+    from jaxplace.core.params import Temperatures
+    from jaxplace.core.relaxed import soft_plan
+
+    env = load_builtin("apartment")
+    scene = to_scene(env)
+    fields = prepare(scene)
+    k = env.num_objects
+    free = np.argwhere(env.free)
+    obs = make_observation(free[40], 0.7, 0.9, 3, -1, free[0])
+    temps = Temperatures().as_arrays()
+    weights = jnp.asarray(np.random.default_rng(1).normal(size=(env.shape[0] * env.shape[1],)), jnp.float32)
+    r0 = jnp.asarray(np.random.default_rng(2).normal(0, 0.3, (k, k)), jnp.float32)
+
+    def f(r):
+        model = make_model(INTERACTION, next=no.NextObject(r))
+        sp = soft_plan(Params().as_arrays(), scene, fields, model, obs, temps)
+        return jnp.sum(sp.prob.reshape(-1) * weights) + jnp.sum(sp.belief[1] * jnp.arange(k, dtype=jnp.float32))
+
+    g = np.asarray(jax.jit(jax.grad(f))(r0))
+    fj = jax.jit(f)
+    h = 1e-2
+    for j, i in [(3, 0), (3, 5), (3, 11), (7, 2)]:  # the last object's row (the prior) and another (later steps)
+        e = jnp.zeros((k, k), jnp.float32).at[j, i].set(h)
+        fd = (float(fj(r0 + e)) - float(fj(r0 - e))) / (2 * h)
+        assert g[j, i] == pytest.approx(fd, rel=5e-2, abs=2e-4), (j, i)
+    assert np.abs(g[3]).sum() > 0 and np.abs(g[7]).sum() > 0

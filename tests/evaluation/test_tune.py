@@ -337,6 +337,8 @@ BAD_TUNE = {
     "negative travel weight": (["--travel-weight", "-1"], "--travel-weight"),
     "no such environment": (["--envs", "nowhere.json,home_0"], "--envs"),
     "real on two homes": (["--trajectories", "real", "--envs", "home_0,home_1"], "--envs"),
+    "an object-level model on generated homes": (["--next", "decision"], "--next"),
+    "an unknown next-object method": (["--next", "oracle"], "--next"),
 }
 
 

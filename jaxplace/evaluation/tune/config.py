@@ -64,6 +64,9 @@ class TuneConfig(NamedTuple):
     chunk: int = 128
     devices: int | None = None  # local devices the training and validation lanes are sharded over; None: all
     dynamics: str = "kinematic"  # robot dynamics of the exact closed-loop checks (sim.dynamics.BACKENDS)
+    next: str = "none"  # the object-level next-object model (NEXT_METHODS): none (SPEC's T), counted, decision
+    next_strength: float = 5.0  # pseudo-count of the counted model's backoff to SPEC's class-level rows
+    next_penalty: float = 0.01  # decision: weight of the mean squared logit distance to the counted model
 
 
 class Split(NamedTuple):
@@ -212,12 +215,28 @@ def check_work(config: TuneConfig) -> None:
             raise InputError(e.message, field=flag) from None
 
 
+#: How ``tune`` fits the object-level next-object model (docs/next-object.md):
+#: ``none`` keeps SPEC's class-level ``T``; ``counted`` counts the training split's
+#: transitions (backoff to SPEC's rows) and tunes the eight parameters with it;
+#: ``decision`` fits its residual jointly with them on the assistance objective,
+#: from the counted model and drawn towards it.
+NEXT_METHODS = ("none", "counted", "decision")
+
+
 def check_config(config: TuneConfig):
     """The tuning and held-out environments, checked (``InputError`` before any work)."""
     from jaxplace import envs as builtin
     from jaxplace.evaluation import inputs
 
     check_work(config)
+    if config.next not in NEXT_METHODS:
+        raise InputError(f"unknown method {config.next!r} (known: {', '.join(NEXT_METHODS)})", field="--next")
+    if config.next != "none" and config.trajectories != "real":
+        raise InputError(
+            "an object-level model belongs to its home: it is fitted and tested on one home's own days, "
+            "--trajectories real (the MIT home's first and second week)",
+            field="--next",
+        )
 
     if config.objective not in OBJECTIVES:
         raise InputError(
@@ -271,4 +290,4 @@ def check_config(config: TuneConfig):
     return env_list, list(zip(test_envs, test_labels))
 
 
-__all__ = ["DEFAULT_STEPS", "DEFAULT_TEST_TRAJECTORIES", "DEFAULT_TRAJECTORIES", "GENERATED_HOMES", "GENERATOR_SEED", "TRAIN_DAYS", "MAX_STEPS", "MAX_HOMES", "Split", "TuneConfig", "check_config", "check_work", "home_bytes", "env_splits", "generated_homes", "order_splits", "subset", "week_splits"]
+__all__ = ["DEFAULT_STEPS", "DEFAULT_TEST_TRAJECTORIES", "DEFAULT_TRAJECTORIES", "GENERATED_HOMES", "GENERATOR_SEED", "NEXT_METHODS", "TRAIN_DAYS", "MAX_STEPS", "MAX_HOMES", "Split", "TuneConfig", "check_config", "check_work", "home_bytes", "env_splits", "generated_homes", "order_splits", "subset", "week_splits"]

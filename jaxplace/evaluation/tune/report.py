@@ -117,11 +117,20 @@ def record(config, data, st, defaults: dict, tuned: dict, result, objectives: di
     }
 
 
-def params_json(values: dict) -> str:
-    """``params.json``: the tuned parameters under the keys of a scenario's ``params``."""
+#: The fitted next-object model beside ``params.json`` (``tune --next``), named by its
+#: ``next_model`` key.
+NEXT_MODEL_FILE = "next_model.json"
+
+
+def params_json(values: dict, next_model: str | None = None) -> str:
+    """``params.json``: the tuned parameters under the keys of a scenario's ``params``,
+    and ``next_model``, the file of the fitted next-object model beside it, if any."""
     import json
 
-    return json.dumps({k: float(values[k]) for k in TUNED}, indent=1, allow_nan=False) + "\n"
+    out: dict = {k: float(values[k]) for k in TUNED}
+    if next_model is not None:
+        out["next_model"] = next_model
+    return json.dumps(out, indent=1, allow_nan=False) + "\n"
 
 
 def history_csv(h: History) -> str:
@@ -139,7 +148,7 @@ def history_csv(h: History) -> str:
 
 
 #: The files ``jaxplace tune`` writes.
-OUTPUT_FILES = ("params.json", "history.csv", "loss.png", "report.json")
+OUTPUT_FILES = ("params.json", "history.csv", "loss.png", "report.json", "next_model.json")
 
 
 def output_files(res, loss_png: bytes) -> dict[str, str | bytes]:
@@ -148,17 +157,22 @@ def output_files(res, loss_png: bytes) -> dict[str, str | bytes]:
     import json
 
     from jaxplace.evaluation.report import json_safe
+    from jaxplace.formats import next_model
 
     report = json_safe({**res.record, "table1_markdown": res.table_markdown})
-    return {
-        "params.json": params_json(res.values),
+    files = {
+        "params.json": params_json(res.values, None if res.next_model is None else NEXT_MODEL_FILE),
         "history.csv": history_csv(res.fit.history),
         "loss.png": loss_png,
         "report.json": json.dumps(report, indent=1, allow_nan=False) + "\n",
     }
+    if res.next_model is not None:
+        files[NEXT_MODEL_FILE] = next_model.dumps(res.next_model)
+    return files
 
 
 __all__ = [
     "objective_record",
     "record",
+    "NEXT_MODEL_FILE",
     "table","OUTPUT_FILES", "TUNED_LABEL", "TUNED_NAME", "history_csv", "output_files", "params_json", "summary"]

@@ -75,6 +75,30 @@ class TuneResult(NamedTuple):
     fit: Fit
     record: dict  # report.json
     table_markdown: str  # the exact Table I on the held-out data
+    next_model: dict | None = None  # the fitted next-object model's file (formats.next_model), if any
+
+
+def counted_model(config: TuneConfig, data: TuneData):
+    """The counted next-object model of the training split's trajectories (padded to
+    the world's objects)."""
+    from jaxplace.core.next_object import count_model, pad
+
+    su = data.setup
+    objects = np.asarray(data.train.trajectories.objects)
+    seqs = [[int(o) for o in row if o >= 0] for row in objects]
+    env = su.envs[0]
+    nxt = count_model(seqs, su.interaction, env.obj_class, strength=config.next_strength)
+    return pad(nxt, int(np.asarray(su.world.obj_class).shape[-1]))
+
+
+def with_next(values: dict, z: dict, counted) -> dict:
+    """A decoded setting with the model it plans with: the fitted residual in ``z``
+    (``decision``), else ``counted`` (``counted``; ``None``: SPEC's ``T``)."""
+    from jaxplace.core.next_object import NextObject
+
+    if "residual" in z:
+        return {**values, "next": NextObject(z["residual"])}
+    return values if counted is None else {**values, "next": counted}
 
 
 class TuneData(NamedTuple):
@@ -161,12 +185,13 @@ def streams(config: TuneConfig, data: TuneData, say: Callable[[str], None]) -> T
 
 def objectives(values: dict, inp: dict, n_max: int) -> dict:
     """Both objectives and the exact planner's belief at each setting of ``values``
-    (name -> setting), on each split of ``inp``."""
+    (name -> setting; a setting's ``"next"``, a ``NextObject``, is planned with), on
+    each split of ``inp``."""
     from jaxplace.evaluation.surrogate import exact_prediction_jit, objective_jit
 
     out = {}
     for name, vals in values.items():
-        jv = {k: jnp.asarray(v, jnp.float32) for k, v in vals.items()}
+        jv = {k: v if k == "next" else jnp.asarray(v, jnp.float32) for k, v in vals.items()}
         out[name] = {}
         for split in ("train", "validation"):
             o = report.objective_record(objective_jit(jv, inp[split], kind="assistance", n_max=n_max))
@@ -176,16 +201,20 @@ def objectives(values: dict, inp: dict, n_max: int) -> dict:
     return out
 
 
-def exact_checks(config: TuneConfig, data: TuneData, defaults: dict, tuned: dict, say: Callable[[str], None]):
+def exact_checks(
+    config: TuneConfig, data: TuneData, defaults: dict, tuned: dict, say: Callable[[str], None], tuned_model: Model | None = None
+):
     """The exact closed loop at both settings: means on the validation split, and
     Table I on the held-out data (tuned jaxplace beside every approach at the
-    defaults). Returns ``(validation means, Table I summary, its approach names)``."""
+    defaults). ``tuned_model``: the model the tuned setting plans with (default the
+    setup's). Returns ``(validation means, Table I summary, its approach names)``."""
     su, su_test, seed = data.setup, data.test, int(config.seed)
     say("exact closed loop on the validation split")
     exact_val = {}
+    models = {"default": su.model, "tuned": su.model if tuned_model is None else tuned_model}
     for name, vals in (("default", defaults), ("tuned", tuned)):
         r = exact_metrics(
-            vals, su.protocol, su.world, su.model, data.validation.trajectories, seed, chunk=config.chunk,
+            vals, su.protocol, su.world, models[name], data.validation.trajectories, seed, chunk=config.chunk,
             dynamics=data.dynamics,
         )
         exact_val[name] = mean_metrics(r)
@@ -193,7 +222,8 @@ def exact_checks(config: TuneConfig, data: TuneData, defaults: dict, tuned: dict
     approaches = tuple(config.approaches)
     args = (su_test.protocol, su_test.world, su_test.model, su_test.trajectories, seed)
     base_res = exact_metrics(defaults, *args, approaches, config.chunk, data.dynamics)
-    tuned_res = exact_metrics(tuned, *args, ("jaxplace",), config.chunk, data.dynamics)
+    tuned_args = (su_test.protocol, su_test.world, models["tuned"], su_test.trajectories, seed)
+    tuned_res = exact_metrics(tuned, *tuned_args, ("jaxplace",), config.chunk, data.dynamics)
     merged = jax.tree_util.tree_map(
         lambda a, b: np.concatenate([b, a], axis=1) if np.ndim(a) == 2 else a, base_res, tuned_res
     )
@@ -224,31 +254,54 @@ def tune(
     st = streams(config, data, say)
     timing["streams"] = round(time.perf_counter() - t1, 3)
     n_max, kind = data.setup.protocol.static.n_max, config.objective
+    counted = None if config.next == "none" else counted_model(config, data)
+    z0 = encode(default_values(float(data.setup.envs[0].resolution)))
+    if config.next == "decision":
+        z0 = {**z0, "residual": counted.residual}
 
     def loss(z, i):
-        return objective(decode(z), i, kind=kind, n_max=n_max).loss
+        value = objective(with_next(decode(z), z, counted), i, kind=kind, n_max=n_max).loss
+        if "residual" in z:  # drawn towards the counted model
+            value = value + config.next_penalty * jnp.mean((z["residual"] - counted.residual) ** 2)
+        return value
 
     say(f"tuning ({kind}, at most {config.fit.steps} steps)")
     defaults = default_values(float(data.setup.envs[0].resolution))
     if resume is not None:
         say(f"resuming after step {resume.step}")
     result = fit(
-        loss, st.inputs["train"], st.inputs["validation"], encode(defaults), config.fit, progress,
+        loss, st.inputs["train"], st.inputs["validation"], z0, config.fit, progress,
         resume=resume, checkpoint=checkpoint,
     )  # fmt: skip
     tuned = host_values(decode(result.best))
     timing["fit"] = round(result.seconds, 3)
-    objs = objectives({"default": defaults, "tuned": tuned}, st.inputs, n_max)
+    tuned_next = with_next({}, result.best, counted).get("next")
+    tuned_model = None if tuned_next is None else data.setup.model._replace(next=tuned_next)
+    objs = objectives(
+        {"default": defaults, "tuned": tuned if tuned_next is None else {**tuned, "next": tuned_next}}, st.inputs, n_max
+    )
     t2 = time.perf_counter()
-    exact_val, table, names = exact_checks(config, data, defaults, tuned, say)
+    exact_val, table, names = exact_checks(config, data, defaults, tuned, say, tuned_model)
     timing["exact"] = round(time.perf_counter() - t2, 3)
     timing["total"] = round(time.perf_counter() - t0, 3)
     md = report.table(table, names, data.test, int(config.seed))
     rec = report.record(config, data, st, defaults, tuned, result, objs, exact_val, table, names, timing)
-    return TuneResult(tuned, defaults, result, rec, md)
+    model_file = None
+    if tuned_next is not None:
+        from jaxplace.formats import next_model
+
+        how = {"method": config.next, "strength": config.next_strength}
+        if config.next == "decision":
+            how["penalty"] = config.next_penalty
+        how["training"] = data.train.description
+        model_file = next_model.to_json(tuned_next, data.setup.envs[0], how)
+        rec["next_model"] = {**how, "file": report.NEXT_MODEL_FILE}
+    return TuneResult(tuned, defaults, result, rec, md, model_file)
 
 
 __all__ = [
+    "counted_model",
+    "with_next",
     "TuneData",
     "TuneResult",
     "TuneStreams",
