@@ -1,0 +1,3 @@
+# The people a tracker sees at one time (people_msgs, wg-perception/people).
+std_msgs/Header header
+people_msgs/Person[] people
