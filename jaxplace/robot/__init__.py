@@ -7,5 +7,12 @@
   object used, the smoothed track, the current goal);
 * ``perception``: the paper's perception step (Sec. III-B): torso heading from
   shoulder and hip keypoints, interaction detection, observations from keypoint
-  frames.
+  frames;
+* ``ros_messages``: ROS 2 messages (person tracks, events, robot poses) as the
+  planner's inputs and its goals as ``PoseStamped``, on any object with the
+  messages' fields (shared by the bag replay and the ROS 2 node, ``jaxplace.ros``);
+* ``replay``: the planner fed a recorded stream of messages as a robot would feed
+  it (``replay``, ``Session``), events detected from tracks alone
+  (``dwell_events``), the replay's table;
+* ``bag``: ROS 2 bags read and written without ROS (``rosbags``; sqlite3 and MCAP).
 """
