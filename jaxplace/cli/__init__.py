@@ -1,8 +1,9 @@
 """The ``jaxplace`` command line: every command's parser, one program name, one error line.
 
 Commands (one module each, ``add_parser(subparsers)`` and ``run(args)``): ``plan``,
-``demo``, ``evaluate``, ``sweep``, ``tune``, ``convert-log``, ``convert-plan``. The
-flags several commands share and the argument types are in ``cli.args``.
+``demo``, ``evaluate``, ``sweep``, ``tune``, ``convert-log``, ``convert-plan``,
+``replay``. The flags several commands share and the argument types are in
+``cli.args``.
 
 Bad input prints one line ``jaxplace: error: ...`` on stderr and exits with status 2,
 without a traceback and without leaving an output file: a command raises
@@ -24,7 +25,7 @@ import sys
 PROG = "jaxplace"
 EXIT_USAGE = 2
 #: The command modules of this package, in the order ``--help`` lists them.
-COMMANDS = ("plan", "demo", "evaluate", "convert_log", "sweep", "convert_plan", "tune")
+COMMANDS = ("plan", "demo", "evaluate", "convert_log", "sweep", "convert_plan", "tune", "replay")
 
 
 class UsageError(Exception):
