@@ -10,7 +10,7 @@ Layers, bottom up, one folder (or top-level module) each (docs/architecture.md):
 2. ``formats``, ``envs``, ``datasets``: host I/O and data;
 3. ``sim``, ``robot``: the closed-loop simulation; the planner on a robot;
 4. ``evaluation``: evaluation, sweeps, tuning, batched planning;
-5. ``cli``, ``plots``, ``demo``: the edge.
+5. ``cli``, ``plots``, ``demo``, ``ros``: the edge.
 """
 
 from __future__ import annotations
@@ -37,6 +37,7 @@ LAYERS = {
     "cli": 5,
     "plots": 5,
     "demo": 5,
+    "ros": 5,
 }
 
 
