@@ -35,7 +35,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
-COMMANDS = ("plan", "demo", "evaluate", "sweep", "tune", "convert-log", "convert-plan")
+COMMANDS = ("plan", "demo", "evaluate", "sweep", "tune", "convert-log", "convert-plan", "replay")
 #: A ``jaxplace`` command anywhere in a line (not ``import jaxplace``, ``jaxplace.sim``).
 MENTION = re.compile(r"(?<![\w./-])jaxplace\s+(?:" + "|".join(map(re.escape, COMMANDS)) + r"|--version|--help)\b")
 NOT_RUN = re.compile(r"^<!--\s*not run:\s*(\S.*?)\s*-->$")
@@ -182,6 +182,9 @@ def small(argv: tuple[str, ...]) -> list[str]:
             _set(argv, "--homes", "3")
             _set(argv, "--trajectories", "6")
             _set(argv, "--test-trajectories", "8")
+    elif cmd == "replay" and "--no-animation" not in argv and "--max-frames" not in argv:
+        # 300 frames of replay.gif take about 15 s on 2 cores: 30 draw the same animation
+        argv += ["--max-frames", "30"]
     if cmd in ("evaluate", "tune", "sweep", "plan") and "--quiet" not in argv:
         argv.append("--quiet")  # no progress bars in the test's output
     return argv
@@ -248,6 +251,11 @@ def outputs_missing(argv: list[str], cwd: Path) -> list[str]:
         return _files(cwd / path.parent, names)
     if cmd == "convert-plan":
         return _files(cwd, [out] + ([_flag(argv, "--overlay")] if "--overlay" in argv else []))
+    if cmd == "replay":
+        folder = cwd / (out or "replay")
+        names = ["metadata.yaml", "updates.csv", "report.json"] + ([] if "--no-animation" in argv else ["replay.gif"])
+        goals = [] if list(folder.glob("goals.*")) else [f"{folder}/goals.db3|goals.mcap"]
+        return _files(folder, names) + goals
     return []
 
 
@@ -274,7 +282,7 @@ def output_paths(argv: list[str]) -> list[str]:
     if cmd == "convert-log" and _flag(argv, "--split-at") is not None:
         path = Path(out)
         return [str(path.with_name(f"{path.stem}.{part}{path.suffix}")) for part in ("train", "test")]
-    default = {"evaluate": "results", "tune": "tuned", "demo": "jaxplace-demo.png"}.get(cmd)
+    default = {"evaluate": "results", "tune": "tuned", "demo": "jaxplace-demo.png", "replay": "replay"}.get(cmd)
     return [p for p in (out or default, _flag(argv, "--overlay")) if p]
 
 
