@@ -81,7 +81,7 @@ def walk(env, seconds: float, *, rate: float = 10.0, speed: float = 0.8, dwell: 
         stamps.append(t)
         xy.append(p)
         vel.append(v)
-        t += dt
+        t = len(stamps) / rate  # counted, not summed: the stamps are exact multiples of 1 / rate
 
     while t < seconds:
         events.append((t, k))
