@@ -19,8 +19,9 @@ A topic not named is found by its type: the bag's one topic of a known type for 
 role. No topic of that kind: an error for ``tracks``, none for the others; several:
 an error naming them (name one, or ``""`` for none).
 
-Stamps: tracks and poses are stamped by their headers; a ``String`` has no header
-and is stamped by the time the bag recorded it.
+Stamps: tracks and poses are stamped by their headers (a header stamped 0, by a
+tracker that does not stamp, by the time the bag recorded the message); a ``String``
+has no header and is stamped by the time the bag recorded it.
 
 Frames: every stamped message must be in ``map`` (``ros_messages.MAP_FRAME``),
 unless a ``transform`` is given: the pose of the one other frame in ``map``, applied
@@ -273,6 +274,8 @@ def read_bag(
                     file=name,
                 ) from None
             counts[role] += 1
+            if role in ("tracks", "robot") and rm.stamp_ns(msg.header) == 0:  # unstamped: when it was recorded
+                msg.header.stamp.sec, msg.header.stamp.nanosec = rm.split_ns(int(stamp))
             if role == "tracks":
                 t = frames.of(conn.topic, msg)
                 samples = rm.track_samples(rm.TRACK_TYPES[conn.msgtype], msg, t, ids)

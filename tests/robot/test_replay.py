@@ -270,7 +270,7 @@ def test_hysteresis_bounds_the_goal_rate_and_the_animation_has_its_frames(env_fi
 def test_spencer_and_pose_array_tracks_read_as_documented(store, tmp_path):
     ns = T0 + 5 * DT
     msg = spencer(store, ns, [(7, 1.0, 2.0, 0.7, 0.04, 0.3, -0.2), (9, 3.0, 4.0, 1.2, 99999.0, 0.0, 0.0)])
-    arr = store.types["geometry_msgs/msg/PoseArray"](header(store, ns), [pose(store, 1.5, 2.5), pose(store, 5.0, 6.0, 1.0)])
+    arr = store.types["geometry_msgs/msg/PoseArray"](header(store, 0), [pose(store, 1.5, 2.5), pose(store, 5.0, 6.0, 1.0)])
     odom = store.types["nav_msgs/msg/Odometry"](
         header(store, ns), "base_link",
         store.types["geometry_msgs/msg/PoseWithCovariance"](pose(store, 0.5, 0.25, -0.3), np.zeros(36)),
@@ -291,6 +291,7 @@ def test_spencer_and_pose_array_tracks_read_as_documented(store, tmp_path):
     (p,) = rec.recording.poses
     assert (p.x, p.y, p.yaw) == pytest.approx((0.5, 0.25, -0.3))
     (m,) = bags.read_bag(b).recording.tracks
+    assert m.stamp_ns == ns  # unstamped (0): the time it was recorded
     assert [(s.track_id, s.x, s.y) for s in m.samples] == [(0, 1.5, 2.5), (1, 5.0, 6.0)]
     assert all(math.isnan(s.vx) and math.isnan(s.vy) and math.isnan(s.yaw) and s.yaw_var == math.inf for s in m.samples)
 
