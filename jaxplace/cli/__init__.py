@@ -4,6 +4,11 @@ Commands (one module each, ``add_parser(subparsers)`` and ``run(args)``): ``plan
 ``demo``, ``evaluate``, ``sweep``, ``tune``, ``convert-log``, ``convert-plan``. The
 flags several commands share and the argument types are in ``cli.args``.
 
+Every command keeps what it compiles in JAX's persistent compilation cache
+(``cli.cache``: where, the flags ``--no-cache`` and ``--cache-dir`` given before or
+after the command name, the environment variables), set up after the arguments are
+read and before anything is compiled.
+
 Bad input prints one line ``jaxplace: error: ...`` on stderr and exits with status 2,
 without a traceback and without leaving an output file: a command raises
 ``errors.InputError`` (or ``UsageError``) and ``main`` prints it. The command prints
@@ -20,6 +25,8 @@ import importlib.util
 import logging
 import os
 import sys
+
+from jaxplace.cli import args as cli_args
 
 PROG = "jaxplace"
 EXIT_USAGE = 2
@@ -55,9 +62,10 @@ def build_parser() -> argparse.ArgumentParser:
     """The ``jaxplace`` parser with every command's subparser."""
     parser = Parser(prog=PROG, description="Human-aware placement of service robots (RO-MAN 2020), in JAX.")
     parser.add_argument("--version", action=_Version, help="print the version and exit")
+    cli_args.add_cache(parser, top=True)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
     for name in COMMANDS:
-        importlib.import_module(f"jaxplace.cli.{name}").add_parser(sub)
+        cli_args.add_cache(importlib.import_module(f"jaxplace.cli.{name}").add_parser(sub), top=False)
     return parser
 
 
@@ -93,8 +101,13 @@ def _has_accelerator_plugin() -> bool:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run the command line; returns the exit status."""
+    """Run the command line; returns the exit status.
+
+    Called from Python, it sets up JAX's compilation cache for the rest of the process
+    (``cli.cache``) unless one is configured for JAX already.
+    """
     from jaxplace.base.errors import InputError
+    from jaxplace.cli import cache
 
     _quiet_jax()
     try:
@@ -103,6 +116,10 @@ def main(argv: list[str] | None = None) -> int:
         if args.command is None:
             names = ", ".join(c.replace("_", "-") for c in COMMANDS[:3])
             raise UsageError(f"a command is required ({names}, ...); see '{PROG} --help'")
+        try:
+            cache.configure(args.no_cache, args.cache_dir, prog=PROG)
+        except cache.CacheError as e:
+            raise UsageError(str(e)) from None
         return args.func(args)
     except (UsageError, InputError) as e:
         print(error_line(e), file=sys.stderr)

@@ -169,9 +169,30 @@ def add_quiet(p: argparse.ArgumentParser, what: str = "no progress bar") -> None
     p.add_argument("--quiet", action="store_true", help=what)
 
 
+def add_cache(p: argparse.ArgumentParser, *, top: bool) -> None:
+    """``--no-cache`` and ``--cache-dir DIR`` (``cli.cache``), accepted before the
+    command name (``top``: the ``jaxplace`` parser, which holds the defaults) and after
+    it (a command's parser: no defaults, so that it keeps what was given before)."""
+    default = {} if top else {"default": argparse.SUPPRESS}
+    p.add_argument(
+        "--no-cache",
+        action="store_true",
+        help="compile without the persistent compilation cache (env JAXPLACE_NO_CACHE=1)",
+        **default,
+    )
+    p.add_argument(
+        "--cache-dir",
+        metavar="DIR",
+        help="the compilation cache's folder (default ~/.cache/jaxplace; env JAXPLACE_CACHE_DIR); "
+        "it changes how long a run takes, never its results",
+        **({"default": None} if top else default),
+    )
+
+
 __all__ = [
     "MAX_DIGITS",
     "MAX_TRAJECTORIES",
+    "add_cache",
     "add_devices",
     "add_dynamics",
     "add_interaction",

@@ -1,5 +1,6 @@
 """The provenance record of a run: what every JSON output of a command starts with
-(the command, the versions, the devices) and how it names its seeds and environments.
+(the command, the versions, the devices, the compilation cache) and how it names its
+seeds and environments.
 
 ``evaluate`` (``pipeline.evaluation``), ``sweep`` (``sweep.report.record``) and
 ``tune`` (``tune.report.record``) build their records from these, so a field means
@@ -17,8 +18,10 @@ QLEARNING_PATHS = "sampling.training_paths(seed={seed}) (stream 'qlearning')"
 
 
 def header(command: str, devices: list[str] | None = None) -> dict:
-    """``command``, the jaxplace and jax versions, the first device and the devices
-    the run was sharded over (default: the first device)."""
+    """``command``, the jaxplace and jax versions, the first device, the devices the
+    run was sharded over (default: the first device) and the compilation cache's
+    folder (``compilation_cache``). Like the devices, the cache can change how long
+    the run took, never its results."""
     import jaxplace
 
     first = str(jax.devices()[0])
@@ -28,7 +31,13 @@ def header(command: str, devices: list[str] | None = None) -> dict:
         "jax_version": jax.__version__,
         "device": first,
         "devices": list(devices) if devices else [first],
+        "compilation_cache": compilation_cache(),
     }
+
+
+def compilation_cache() -> str | None:
+    """The folder of JAX's persistent compilation cache in this process (None: none)."""
+    return jax.config.jax_compilation_cache_dir if jax.config.jax_enable_compilation_cache else None
 
 
 def seeds(seed: int, training: str, trajectories, *, within: str = "") -> dict:
@@ -56,4 +65,4 @@ def environment(env, source: str, **extra) -> dict:
     }
 
 
-__all__ = ["HEADING_NOISE", "QLEARNING_PATHS", "environment", "header", "seeds"]
+__all__ = ["HEADING_NOISE", "QLEARNING_PATHS", "compilation_cache", "environment", "header", "seeds"]
