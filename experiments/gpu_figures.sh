@@ -8,10 +8,10 @@
 #   experiments/gpu_figures.sh [OUT_DIR]        (default experiments/results)
 # Every benchmark writes its JSON (with the machine record: device, host, versions,
 # load average) into OUT_DIR and its log beside it as log_<name>.txt; a benchmark that
-# fails or runs out of time leaves the others' files in place (bench_mjx and bench_tune
-# also keep their finished parts). At most about 13 minutes in all; ONLY="evaluate loop
-# sweep" and ONLY="tune plain physics" (names below) split it into two calls of a
-# lent machine that stops a command after 10 minutes.
+# fails or runs out of time leaves the others' files in place (bench_mjx, bench_tune
+# and bench_cache also keep their finished parts). At most about 18 minutes in all;
+# ONLY="evaluate loop sweep", ONLY="tune plain physics" and ONLY=cache (names below)
+# split it into three calls of a lent machine that stops a command after 10 minutes.
 #
 #   loop      issue "MJX robots": closed loop, MJX against kinematic robots (section 5)
 #   sweep     section 4: 16 combinations vmapped against one after another, 8 homes
@@ -19,13 +19,15 @@
 #   evaluate  issue "scale-out": evaluate, 100,000 trajectories, one GPU (section 3/8)
 #   physics   issue "MJX robots": MJX robot steps/s against C MuJoCo (section 5)
 #   tune      issue "tune": optimiser steps/s at 64, 256, 1,024 trajectories (section 6)
+#   cache     issue 25 item 4: evaluate --trajectories 60, a first and a second run with
+#             the compilation cache against --no-cache (section 9; OUT_DIR/cache_gpu/)
 set -uo pipefail
 out=${1:-experiments/results}
 mkdir -p "$out"
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader || true
 python3 -c "import jax; print('jax', jax.__version__, jax.devices())"
 
-only=" ${ONLY:-evaluate loop sweep tune plain physics} "
+only=" ${ONLY:-evaluate loop sweep tune plain physics cache} "
 
 run() {
     local limit=$1 name=$2
@@ -49,3 +51,5 @@ run 150 tune python3 experiments/bench_tune.py --trajectories 64,256,1024 --lane
 run 60 plain python3 experiments/bench_plain_calls.py --reps 30 --out "$out/bench_plain_calls_gpu.json"
 run 100 physics python3 experiments/bench_mjx.py --skip loop --batches 1024,8192,32768 --steps 1000 \
     --c-steps 100 --backend-steps 100 --repeat 3 --out "$out/bench_mjx_gpu_physics.json"
+run 300 cache python3 experiments/bench_cache.py --trajectories 60 --rounds 3 --max-time 240 \
+    --out "$out/cache_gpu"

@@ -106,13 +106,13 @@ def choose(no_cache: bool, cache_dir: str | None, environ: Mapping[str, str], ja
     if cache_dir is not None:
         if not cache_dir.strip():
             raise CacheError("--cache-dir: an empty path")
-        return Path(cache_dir)
+        return Path(os.path.expanduser(cache_dir))
     if jax_dir or environ.get(JAX_ENV_DIR):
         return "jax"
     if _on(environ.get(ENV_OFF)):
         return "off"
     if environ.get(ENV_DIR):
-        return Path(environ[ENV_DIR])
+        return Path(os.path.expanduser(environ[ENV_DIR]))
     return default_root(environ)
 
 

@@ -118,7 +118,8 @@ def test_runs_at_once_fill_the_version_folder_and_a_later_run_compiles_nothing(t
     assert cc == {"compiles": ca["compiles"], "hits": ca["compiles"]}  # every program loaded, none compiled
     assert _entries(folder) == entries
     assert rc.stdout == ra.stdout
-    assert ra.stderr == rb.stderr == rc.stderr == ""
+    assert "Traceback" not in ra.stderr + rb.stderr  # (a JAX warning on an entry read mid-write is allowed)
+    assert rc.stderr == ""
 
 
 def test_no_cache_writes_nothing(tmp_path):
@@ -184,6 +185,8 @@ def test_where_the_cache_goes():
         ((False, None, {cli_cache.ENV_OFF: "1"}, "/j"), "jax"),  # jax.config set by the user
         ((False, "/d", {"JAX_COMPILATION_CACHE_DIR": "/j", cli_cache.ENV_OFF: "1"}, "/j"), Path("/d")),  # a flag wins
         ((True, None, {"JAX_COMPILATION_CACHE_DIR": "/j"}, "/j"), "off"),
+        ((False, "~/d", {}, None), Path(home) / "d"),
+        ((False, None, {cli_cache.ENV_DIR: "~/e"}, None), Path(home) / "e"),
     ]
     for args, expected in cases:
         assert cli_cache.choose(*args) == expected, args
