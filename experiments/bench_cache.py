@@ -18,8 +18,10 @@ result, from the start until ``table1.md`` (the table, the command's only result
 committed with its other files as one set) is in ``--out`` (polled every 20 ms); the
 command's own stage timings (``timing_s`` of ``table1.json``: setup, world tables,
 Q-learning, trajectories, simulation, after the imports); the compilations JAX was
-asked for and how many the persistent cache served (``jax.monitoring``); the entries
-and bytes in the cache folder after the run.
+asked for, how many the persistent cache served and the seconds spent in them
+(``jax.monitoring``: XLA compilations including cache reads; cache reads), and the
+seconds spent writing entries (JAX's internal ``compiler._cache_write`` timed, where it
+exists); the entries and bytes in the cache folder after the run.
 
 The platform is the environment's: on a GPU machine (``JAX_PLATFORMS`` unset, CUDA
 installed) the runs use the GPU. This process never starts a JAX backend itself (it
@@ -53,17 +55,33 @@ ROOT = Path(__file__).resolve().parents[1]
 #: ``jaxplace.cli.main(argv)`` with JAX's compilations and cache hits counted
 #: (argv after the counts file).
 COUNTING = """
-import json, sys
+import json, sys, time
 from jax import monitoring
-counts = {"compiles": 0, "hits": 0}
+counts = {"compiles": 0, "hits": 0, "compile_s": 0.0, "read_s": 0.0, "write_s": None}
 def on_duration(event, duration, **kw):
     if event == "/jax/core/compile/backend_compile_duration":
         counts["compiles"] += 1
+        counts["compile_s"] += duration
+    elif event == "/jax/compilation_cache/cache_retrieval_time_sec":
+        counts["read_s"] += duration
 def on_event(event, **kw):
     if event == "/jax/compilation_cache/cache_hits":
         counts["hits"] += 1
 monitoring.register_event_duration_secs_listener(on_duration)
 monitoring.register_event_listener(on_event)
+try:  # the time spent writing entries (serialising, compressing, writing), from JAX's internals
+    from jax._src import compiler
+    _write = compiler._cache_write
+    counts["write_s"] = 0.0
+    def timed_write(*args, **kwargs):
+        t = time.perf_counter()
+        try:
+            return _write(*args, **kwargs)
+        finally:
+            counts["write_s"] += time.perf_counter() - t
+    compiler._cache_write = timed_write
+except (ImportError, AttributeError):
+    pass
 from jaxplace.cli import main
 rc = main(sys.argv[2:])
 open(sys.argv[1], "w").write(json.dumps(counts))
@@ -192,6 +210,10 @@ def spread(values: list[float]) -> dict:
     }
 
 
+def _round(x):
+    return None if x is None else round(x, 3)
+
+
 def summarise(runs: list[dict]) -> dict:
     """Per trajectory count and threshold: the median and range of each kind's times
     and of the ratios second/first, first/off and second/off within a round."""
@@ -202,7 +224,7 @@ def summarise(runs: list[dict]) -> dict:
         for r in ok:
             if r["trajectories"] == n:
                 by_round.setdefault(r["round"], {})[(r["kind"], r["threshold_s"])] = r
-        variants = sorted({t for rs in by_round.values() for (k, t) in rs if k != "off"}, key=str)
+        variants = sorted({t for rs in by_round.values() for (k, t) in rs if k != "off"}, key=lambda t: (t is not None, str(t)))
         entry: dict = {}
         offs = [rs[("off", None)] for rs in by_round.values() if ("off", None) in rs]
         for measure in ("wall_s", "to_result_s"):
@@ -229,7 +251,13 @@ def summarise(runs: list[dict]) -> dict:
                 "bytes": last.get("cache_bytes"),
                 "second_run_compiles": [rs[("second", t)].get("compiles") for rs in pairs],
                 "second_run_hits": [rs[("second", t)].get("hits") for rs in pairs],
+                "first_run_compile_s": [_round(rs[("first", t)].get("compile_s")) for rs in pairs],
+                "first_run_write_s": [_round(rs[("first", t)].get("write_s")) for rs in pairs],
+                "second_run_compile_s": [_round(rs[("second", t)].get("compile_s")) for rs in pairs],
+                "second_run_read_s": [_round(rs[("second", t)].get("read_s")) for rs in pairs],
             }
+        if offs:
+            entry.setdefault("cache", {})["off"] = {"compile_s": [_round(r.get("compile_s")) for r in offs]}
         summary[str(n)] = entry
     return summary
 

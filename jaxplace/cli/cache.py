@@ -21,12 +21,15 @@ Where, in order (the first that applies wins):
    ``~/.cache/jaxplace``.
 
 The entries go into a subfolder of the root per jaxplace, jax and jaxlib version
-(``version_folder``). JAX's own key already covers the program, the jaxlib version,
-the backend, the compile options and the XLA flags, so an entry of another version
-would never be loaded for a different program; the subfolder keeps each version's
-entries apart so that a folder of versions no longer installed can be deleted whole
-(deleting any of it at any time is safe: the next run compiles again), and a new
-version starts with an empty folder instead of searching one grown by old ones.
+(``version_folder``). JAX's own key (a hash of the program, the jaxlib version, the
+backend, the compile options and the XLA flags) already keeps an entry from being
+loaded for a program it was not compiled from, and a change in jaxplace's code changes
+the programs it traces; the subfolder keeps each version's entries apart, so that the
+folder of a version no longer installed can be deleted whole (deleting any of it at
+any time is safe: the next run compiles again) and a new version starts with an empty
+folder instead of one grown by old ones. The folder is named by its absolute path:
+the compile options JAX hashes hold a path inside it, so a folder copied or moved
+elsewhere starts over.
 
 Every program is cached, however quickly it compiles (``MIN_COMPILE_TIME_S``; JAX's
 default, 1 s, would leave out most of the many small programs of a CPU run), unless
@@ -41,10 +44,10 @@ Runs that share a cache folder (two commands at once, the processes of one
 multi-process run: only process 0 writes) are safe. JAX writes an entry under a name
 of its own (the program's key) and never rewrites one it finds; two runs compiling
 the same program at once may both write it, and the one that writes last leaves a
-complete entry. Every entry read is checked (the length and end of its compressed
-stream): one read while another run is still writing it, or cut short by a run killed
-while writing it, is not used: JAX warns and compiles the program. Results never
-depend on the cache.
+complete entry. Every entry read is checked (its compressed stream must be
+complete): one read while another run is still writing it, or cut short by a run
+killed while writing it, is not used: JAX warns and compiles the program. Results
+never depend on the cache.
 """
 
 from __future__ import annotations
@@ -69,7 +72,7 @@ MIN_COMPILE_TIME_S = 0.0
 
 
 class CacheError(Exception):
-    """The two cache flags given together: a usage error of ``cli.main``."""
+    """A wrong use of the cache flags (both given, an empty path): a usage error."""
 
 
 def version_folder() -> str:
@@ -148,7 +151,7 @@ def configure(
         return None
     if choice == "jax":
         return jax.config.jax_compilation_cache_dir if jax.config.jax_enable_compilation_cache else None
-    folder = (choice / version_folder()).absolute()  # one folder, one name (JAX's key includes it)
+    folder = (choice / version_folder()).absolute()  # one folder, one name (JAX's key holds it)
     reason = usable(folder)
     if reason is not None:
         print(f"{prog}: warning: compiling without the cache: cannot write to {folder} ({reason})", file=sys.stderr)
