@@ -19,6 +19,8 @@
 #   evaluate  issue "scale-out": evaluate, 100,000 trajectories, one GPU (section 3/8)
 #   physics   issue "MJX robots": MJX robot steps/s against C MuJoCo (section 5)
 #   tune      issue "tune": optimiser steps/s at 64, 256, 1,024 trajectories (section 6)
+#   core      issue 25 item 6: the planner core on this code (bench_geodesic parts 2-3: maps/s
+#             of fields by kind of map, planner states/s on a shared map; section 2)
 #   cache     issue 25 item 4: evaluate --trajectories 60, a first and a second run with
 #             the compilation cache against --no-cache (section 10; OUT_DIR/cache_gpu/)
 set -uo pipefail
@@ -27,7 +29,7 @@ mkdir -p "$out"
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader || true
 python3 -c "import jax; print('jax', jax.__version__, jax.devices())"
 
-only=" ${ONLY:-evaluate loop sweep tune plain physics cache} "
+only=" ${ONLY:-evaluate loop sweep tune plain physics cache core} "
 
 run() {
     local limit=$1 name=$2
@@ -53,3 +55,4 @@ run 100 physics python3 experiments/bench_mjx.py --skip loop --batches 1024,8192
     --c-steps 100 --backend-steps 100 --repeat 3 --out "$out/bench_mjx_gpu_physics.json"
 run 300 cache python3 experiments/bench_cache.py --trajectories 60 --rounds 3 --max-time 240 \
     --out "$out/cache_gpu"
+run 150 core python3 experiments/bench_geodesic.py --skip fields --out "$out/bench_geodesic_gpu_core.json"
