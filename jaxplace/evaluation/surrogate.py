@@ -551,11 +551,13 @@ objective_jit = jax.jit(objective, static_argnames=("kind", "n_max"))
 
 def exact_prediction(values: dict, inp: Inputs, *, n_max: int) -> tuple[Array, Array, Array]:
     """The prediction terms (mean NLL over n, top-1, top-3 of ``bel^1``) of the
-    *exact* planner's belief (``planner.plan``) on a split."""
+    *exact* planner's belief (``planner.plan``; with ``values["next"]``, a
+    ``NextObject``, where given) on a split."""
     params = planner_params(values, inp.base)
+    model = inp.model if "next" not in values else inp.model._replace(next=values["next"])
 
     def env(d: EnvData, s: Stream):
-        return jax.vmap(lambda o: plan(params, d.scene, d.fields, inp.model, o, n_max, d.cand).belief)(s.obs)
+        return jax.vmap(lambda o: plan(params, d.scene, d.fields, model, o, n_max, d.cand).belief)(s.obs)
 
     return _prediction_terms(jax.vmap(env)(inp.data, inp.stream), inp.stream)
 
