@@ -228,7 +228,8 @@ def outputs_missing(argv: list[str], cwd: Path) -> list[str]:
     if cmd == "evaluate":
         return _files(cwd / (out or "results"), ["table1.md", "table1.csv", "table1.json", "per_trajectory.csv"])
     if cmd == "tune":
-        return _files(cwd / (out or "tuned"), ["params.json", "history.csv", "loss.png", "report.json"])
+        model = [] if _flag(list(argv), "--next") in (None, "none") else ["next_model.json"]
+        return _files(cwd / (out or "tuned"), ["params.json", "history.csv", "loss.png", "report.json", *model])
     if cmd == "sweep":
         folder = cwd / out
         missing = _files(folder, ["results.csv", "results.json", "sweep.json"])
