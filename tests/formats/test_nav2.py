@@ -421,6 +421,6 @@ def test_the_shipped_example_is_the_flat_written_as_a_robot_map():
     env = load_environment(ROOT / "examples" / "own_home" / "home.json")
     files = nav2.nav2_files(replace(env, origin=(-2.0, -1.5)), resolution=0.05)
     folder = ROOT / "examples" / "robot"
-    assert sorted(os.listdir(folder)) == sorted(files)
+    assert set(os.listdir(folder)) - set(files) == {"walk"}  # beside the map: the replay page's example bag
     for name, data in files.items():
         assert (folder / name).read_bytes() == (data.encode() if isinstance(data, str) else data), name
