@@ -30,7 +30,7 @@ import math
 import os
 import sys
 
-from jaxplace.cli import PROG
+from jaxplace.cli import PROG, UsageError
 from jaxplace.cli import args as cli_args
 from jaxplace.cli.args import non_negative, positive, positive_int, trajectories
 from jaxplace.evaluation.tune import (
@@ -113,8 +113,9 @@ def add_parser(subparsers):
         choices=NEXT_METHODS,
         default="none",
         help="the object-level next-object model (docs/next-object.md): none (SPEC's class-level T, the default), "
-        "counted (the training days' transitions, backing off to T) or decision (its residual fitted with the "
-        "eight parameters on the assistance objective, drawn towards the counted one); needs --trajectories real",
+        "counted (the training days' transitions, backing off to T), decision (its residual fitted with the "
+        "eight parameters on the assistance objective, drawn towards the counted one) or best (all three "
+        "fitted, the best on the validation days kept; no checkpoint); needs --trajectories real",
     )
     p.add_argument(
         "--next-strength", type=positive, default=5.0, help="pseudo-count of the counted model's backoff (default 5)"
@@ -172,6 +173,8 @@ def run(args) -> int:
 
     check_output_dir(args.out, OUTPUT_FILES)
     config = config_of(args)
+    if args.resume and config.next == "best":
+        raise UsageError("--next best fits three times and keeps no checkpoint: it cannot --resume")
     with output_lock(args.out):  # one run writes OUT and its checkpoint at a time
         return _run(args, config)
 

@@ -339,6 +339,7 @@ BAD_TUNE = {
     "real on two homes": (["--trajectories", "real", "--envs", "home_0,home_1"], "--envs"),
     "an object-level model on generated homes": (["--next", "decision"], "--next"),
     "an unknown next-object method": (["--next", "oracle"], "--next"),
+    "best of the methods cannot resume": (["--trajectories", "real", "--next", "best", "--resume"], "--resume"),
 }
 
 
@@ -471,3 +472,37 @@ def _config(flags):
     from jaxplace.cli.tune import config_of
 
     return config_of(build_parser().parse_args(["tune", *flags]))
+
+
+def test_next_best_keeps_the_method_with_the_lowest_exact_validation_objective(monkeypatch):
+    """``--next best``: of the fits, the one whose exact validation time until
+    assistance plus travel_weight x travel is lowest; the record says which and why."""
+    from types import SimpleNamespace
+
+    from jaxplace.evaluation.tune import run
+
+    config = tune.TuneConfig(trajectories="real", next="best")
+    fake = {"none": (4.4, 20.0), "counted": (4.2, 60.0), "decision": (3.9, 21.0)}  # counted: sooner than none but far
+    data = SimpleNamespace(
+        setup=SimpleNamespace(model=SimpleNamespace(_replace=lambda **k: "model"), protocol=None, world=None),
+        validation=SimpleNamespace(trajectories=None),
+        dynamics=None,
+    )
+    fits = {m: SimpleNamespace(best={**tune.encode(tune.default_values(0.25)), "tag": m}) for m in fake}
+    seen = []
+
+    def exact_metrics(values, protocol, world, model, trajectories, seed, **kw):
+        seen.append(model)
+        return "result"
+
+    order = iter(fake)
+    monkeypatch.setattr(run, "exact_metrics", exact_metrics)
+    monkeypatch.setattr(run, "mean_metrics", lambda r: dict(zip(("time_to_assist_s", "distance_travelled_m"), fake[next(order)])))
+    monkeypatch.setattr(run, "with_next", lambda values, z, counted: values if counted is None else {**values, "next": counted})
+    chosen, why = run.choose_method(config._replace(surrogate=config.surrogate._replace(travel_weight=0.01)), data, fits, "counted model", lambda m: None)
+    assert chosen == "decision" and why["chosen"] == "decision"
+    assert why["validation"]["counted"]["objective"] == pytest.approx(4.2 + 0.6)
+    assert "lowest exact validation objective" in why["why"]
+    heavy = config._replace(surrogate=config.surrogate._replace(travel_weight=1.0))
+    order = iter(fake)
+    assert run.choose_method(heavy, data, fits, "counted model", lambda m: None)[0] == "none"  # 24.4 < 24.9 < 64.2

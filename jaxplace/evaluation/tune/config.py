@@ -64,7 +64,7 @@ class TuneConfig(NamedTuple):
     chunk: int = 128
     devices: int | None = None  # local devices the training and validation lanes are sharded over; None: all
     dynamics: str = "kinematic"  # robot dynamics of the exact closed-loop checks (sim.dynamics.BACKENDS)
-    next: str = "none"  # the object-level next-object model (NEXT_METHODS): none (SPEC's T), counted, decision
+    next: str = "none"  # the object-level next-object model (NEXT_METHODS): none (SPEC's T), counted, decision, best
     next_strength: float = 5.0  # pseudo-count of the counted model's backoff to SPEC's class-level rows
     next_penalty: float = 0.01  # decision: weight of the mean squared logit distance to the counted model
 
@@ -219,8 +219,9 @@ def check_work(config: TuneConfig) -> None:
 #: ``none`` keeps SPEC's class-level ``T``; ``counted`` counts the training split's
 #: transitions (backoff to SPEC's rows) and tunes the eight parameters with it;
 #: ``decision`` fits its residual jointly with them on the assistance objective,
-#: from the counted model and drawn towards it.
-NEXT_METHODS = ("none", "counted", "decision")
+#: from the counted model and drawn towards it; ``best`` fits all three and keeps the
+#: one with the lowest exact objective on the validation days.
+NEXT_METHODS = ("none", "counted", "decision", "best")
 
 
 def check_config(config: TuneConfig):

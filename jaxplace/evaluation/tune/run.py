@@ -231,6 +231,56 @@ def exact_checks(
     return exact_val, summary(merged, names), names
 
 
+#: The methods ``--next best`` fits, in this order.
+BEST_OF = ("none", "counted", "decision")
+
+
+def fit_method(method: str, config: TuneConfig, data: TuneData, st: TuneStreams, counted, progress=None, **kw) -> Fit:
+    """The fit of the eight parameters with next-object method ``method`` (``none``,
+    ``counted``: with the counted model; ``decision``: jointly with the residual,
+    from the counted model and drawn towards it). ``kw``: ``fit``'s ``resume`` and
+    ``checkpoint``."""
+    from jaxplace.evaluation.surrogate import objective
+
+    n_max, kind = data.setup.protocol.static.n_max, config.objective
+    model = None if method == "none" else counted
+    z0 = encode(default_values(float(data.setup.envs[0].resolution)))
+    if method == "decision":
+        z0 = {**z0, "residual": counted.residual}
+
+    def loss(z, i):
+        value = objective(with_next(decode(z), z, model), i, kind=kind, n_max=n_max).loss
+        if "residual" in z:  # drawn towards the counted model
+            value = value + config.next_penalty * jnp.mean((z["residual"] - counted.residual) ** 2)
+        return value
+
+    return fit(loss, st.inputs["train"], st.inputs["validation"], z0, config.fit, progress, **kw)
+
+
+def choose_method(config: TuneConfig, data: TuneData, fits: dict, counted, say) -> tuple[str, dict]:
+    """The method whose tuned setting has the lowest exact validation objective (the
+    exact closed loop's time until assistance plus ``travel_weight`` times the
+    distance travelled, the surrogate's objective made exact), and the record of why."""
+    su, seed = data.setup, int(config.seed)
+    scores = {}
+    for method, f in fits.items():
+        say(f"exact closed loop on the validation split: --next {method}")
+        nxt = with_next({}, f.best, None if method == "none" else counted).get("next")
+        model = su.model if nxt is None else su.model._replace(next=nxt)
+        m = mean_metrics(exact_metrics(
+            host_values(decode(f.best)), su.protocol, su.world, model, data.validation.trajectories, seed,
+            chunk=config.chunk, dynamics=data.dynamics,
+        ))  # fmt: skip
+        m["objective"] = m["time_to_assist_s"] + config.surrogate.travel_weight * m["distance_travelled_m"]
+        scores[method] = m
+    chosen = min(scores, key=lambda k: scores[k]["objective"])
+    why = (
+        f"lowest exact validation objective (time until assistance + {config.surrogate.travel_weight:g} s/m x "
+        f"distance travelled): {scores[chosen]['objective']:.4g}"
+    )
+    return chosen, {"chosen": chosen, "why": why, "validation": scores}
+
+
 def tune(
     config: TuneConfig = TuneConfig(),
     *,
@@ -243,9 +293,8 @@ def tune(
     ``InputError`` for bad input before anything is compiled. ``progress(step, train,
     validation)`` after each optimiser step; ``log(message)`` at each stage;
     ``checkpoint(state)`` after each validation step and ``resume`` (a state it was
-    given by a run of the same ``config``) as in ``fit``."""
-    from jaxplace.evaluation.surrogate import objective
-
+    given by a run of the same ``config``) as in ``fit`` (``--next best`` fits three
+    times and keeps no checkpoint)."""
     say = log or (lambda msg: None)
     t0 = time.perf_counter()
     data = prepare(config, say)
@@ -253,29 +302,25 @@ def tune(
     t1 = time.perf_counter()
     st = streams(config, data, say)
     timing["streams"] = round(time.perf_counter() - t1, 3)
-    n_max, kind = data.setup.protocol.static.n_max, config.objective
-    counted = None if config.next == "none" else counted_model(config, data)
-    z0 = encode(default_values(float(data.setup.envs[0].resolution)))
-    if config.next == "decision":
-        z0 = {**z0, "residual": counted.residual}
-
-    def loss(z, i):
-        value = objective(with_next(decode(z), z, counted), i, kind=kind, n_max=n_max).loss
-        if "residual" in z:  # drawn towards the counted model
-            value = value + config.next_penalty * jnp.mean((z["residual"] - counted.residual) ** 2)
-        return value
-
-    say(f"tuning ({kind}, at most {config.fit.steps} steps)")
+    n_max = data.setup.protocol.static.n_max
     defaults = default_values(float(data.setup.envs[0].resolution))
+    counted = None if config.next == "none" else counted_model(config, data)
     if resume is not None:
         say(f"resuming after step {resume.step}")
-    result = fit(
-        loss, st.inputs["train"], st.inputs["validation"], z0, config.fit, progress,
-        resume=resume, checkpoint=checkpoint,
-    )  # fmt: skip
+    if config.next == "best":  # each method fitted, the one best on the validation days kept
+        fits = {}
+        for method in BEST_OF:
+            say(f"tuning with --next {method} ({config.objective}, at most {config.fit.steps} steps)")
+            fits[method] = fit_method(method, config, data, st, counted, progress)
+        chosen, choice = choose_method(config, data, fits, counted, say)
+    else:
+        say(f"tuning ({config.objective}, at most {config.fit.steps} steps)")
+        chosen, choice = config.next, None
+        fits = {chosen: fit_method(chosen, config, data, st, counted, progress, resume=resume, checkpoint=checkpoint)}
+    result = fits[chosen]
     tuned = host_values(decode(result.best))
-    timing["fit"] = round(result.seconds, 3)
-    tuned_next = with_next({}, result.best, counted).get("next")
+    timing["fit"] = round(sum(f.seconds for f in fits.values()), 3)
+    tuned_next = with_next({}, result.best, None if chosen == "none" else counted).get("next")
     tuned_model = None if tuned_next is None else data.setup.model._replace(next=tuned_next)
     objs = objectives(
         {"default": defaults, "tuned": tuned if tuned_next is None else {**tuned, "next": tuned_next}}, st.inputs, n_max
@@ -290,17 +335,22 @@ def tune(
     if tuned_next is not None:
         from jaxplace.formats import next_model
 
-        how = {"method": config.next, "strength": config.next_strength}
-        if config.next == "decision":
+        how = {"method": chosen, "strength": config.next_strength}
+        if chosen == "decision":
             how["penalty"] = config.next_penalty
         how["training"] = data.train.description
         model_file = next_model.to_json(tuned_next, data.setup.envs[0], how)
         rec["next_model"] = {**how, "file": report.NEXT_MODEL_FILE}
+    if choice is not None:
+        rec["next_model_choice"] = choice
     return TuneResult(tuned, defaults, result, rec, md, model_file)
 
 
 __all__ = [
+    "BEST_OF",
+    "choose_method",
     "counted_model",
+    "fit_method",
     "with_next",
     "TuneData",
     "TuneResult",
