@@ -49,7 +49,7 @@ import time
 from importlib import metadata
 from pathlib import Path
 
-from machine import load_average
+from machine import cpu_model, load_average
 
 ROOT = Path(__file__).resolve().parents[1]
 #: ``jaxplace.cli.main(argv)`` with JAX's compilations and cache hits counted
@@ -96,16 +96,6 @@ CLEARED = (
     "JAXPLACE_CACHE_DIR",
     "JAXPLACE_NO_CACHE",
 )
-
-
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
 
 
 def gpus() -> list[str]:

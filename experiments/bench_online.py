@@ -39,7 +39,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from machine import load_average, record  # noqa: E402
+from machine import cpu_model, load_average, record  # noqa: E402
 
 import jaxplace as jp  # noqa: E402
 from jaxplace.base.errors import Where  # noqa: E402
@@ -51,16 +51,6 @@ from jaxplace.robot.online import Planner  # noqa: E402
 from jaxplace.robot.track import TrackSample  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return ""
 
 
 def with_objects(free: np.ndarray, k: int, seed: int, name: str) -> Environment:

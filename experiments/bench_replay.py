@@ -33,8 +33,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from bench_online import cpu_model  # noqa: E402
-from machine import load_average, record  # noqa: E402
+from machine import cpu_model, load_average, record  # noqa: E402
 from make_example_bag import write_bag  # noqa: E402
 
 from jaxplace.base.errors import Where  # noqa: E402

@@ -29,6 +29,19 @@ def record() -> dict:
     }
 
 
+def cpu_model() -> str:
+    """The processor's model name (``/proc/cpuinfo``), else what ``platform`` says."""
+    from pathlib import Path
+
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
 def load_average() -> list[float]:
     """The 1, 5 and 15 minute load averages now (for the end of a run)."""
     return [round(x, 2) for x in os.getloadavg()]

@@ -140,21 +140,9 @@ def settable() -> tuple[str, ...]:
 
 def overrides(items: list[str]) -> dict:
     """``--set KEY=VALUE`` items as ``{key: value}`` (``settable`` keys, checked)."""
-    from jaxplace.base import settings
-    from jaxplace.base.errors import InputError
+    from jaxplace.evaluation import inputs
 
-    keys = settable()
-    out = {}
-    for item in items:
-        key, sep, text = item.partition("=")
-        key = key.strip()
-        if not sep or key not in keys:
-            raise InputError(f"expected KEY=VALUE with KEY one of {', '.join(keys)}, got {item!r}", field="--set")
-        try:
-            out[key] = settings.parse(key, text)
-        except ValueError as e:
-            raise InputError(str(e).partition(": ")[2], field=f"--set {key}") from None
-    return out
+    return inputs.overrides(items, settable())
 
 
 def _environment(spec: str):

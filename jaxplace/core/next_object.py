@@ -74,8 +74,13 @@ def learned_base(
     nxt: NextObject, interaction: Float[Array, "17 17"], obj_class: Int[Array, " K"], obj_valid: Bool[Array, " K"]
 ) -> tuple[Float[Array, "K K"], Bool[Array, "K K"]]:
     """The first-order rows ``softmax(log T0 + R)`` over the valid pairs, and the pairs."""
-    base, pairs = class_level_base(interaction, obj_class, obj_valid)
-    return _softmax_rows(_log(base) + nxt.residual, pairs), pairs
+    t0, pairs = class_level_base(interaction, obj_class, obj_valid)
+    return first_order(nxt, t0, pairs), pairs
+
+
+def first_order(nxt: NextObject, t0: Float[Array, "K K"], pairs: Bool[Array, "K K"]) -> Float[Array, "K K"]:
+    """``softmax(log T0 + R)`` over ``pairs``, from SPEC's first stage ``t0``."""
+    return _softmax_rows(_log(t0) + nxt.residual, pairs)
 
 
 def clock_bin(clock: Float[Array, ""], bins: int) -> Int[Array, ""]:
@@ -138,9 +143,9 @@ def transition_and_prior(
     steps) and the prior of the first next object (SPEC 7 with the model's rows;
     ``class_prior`` is ``belief.prior``, used where only the last class, or nothing,
     is known)."""
-    base, pairs = learned_base(nxt, interaction, obj_class, obj_valid)
+    t0, pairs = class_level_base(interaction, obj_class, obj_valid)
+    base = first_order(nxt, t0, pairs)
     op = base_operator(base, obj_valid, reach)
-    t0, _ = class_level_base(interaction, obj_class, obj_valid)
     row = restrict(first_row(nxt, base, pairs, t0, last_object, prev_object, clock), reach & obj_valid, last_object)
     fallback = class_prior(op, interaction, obj_class, obj_valid, reach, last_object, last_class)
     return op, jnp.where(reach, jnp.where(last_object >= 0, row, fallback), 0.0)
@@ -243,6 +248,7 @@ __all__ = [
     "NextObject",
     "clock_bin",
     "count_model",
+    "first_order",
     "first_row",
     "learned_base",
     "pad",

@@ -69,17 +69,17 @@ def dynamics(name: str | None):
         raise InputError(f"the {name!r} dynamics cannot be loaded: {e}", field="--dynamics") from None
 
 
-def overrides(items: list[str]) -> dict:
-    """``--set KEY=VALUE`` items as ``{key: value}``, each key a ``settings.SETTINGS``
-    key and each value of its kind and range."""
+def overrides(items: list[str], keys=None) -> dict:
+    """``--set KEY=VALUE`` items as ``{key: value}``, each key one of ``keys``
+    (default: the closed loop's ``settings.SETTINGS``) and each value of its kind and
+    range (``base.settings``)."""
+    keys = tuple(settings_mod.SETTINGS) if keys is None else tuple(keys)
     out = {}
     for item in items:
         key, sep, text = item.partition("=")
         key = key.strip()
-        if not sep or key not in settings_mod.SETTINGS:
-            raise InputError(
-                f"expected KEY=VALUE with KEY one of {', '.join(settings_mod.SETTINGS)}, got {item!r}", field="--set"
-            )
+        if not sep or key not in keys:
+            raise InputError(f"expected KEY=VALUE with KEY one of {', '.join(keys)}, got {item!r}", field="--set")
         try:
             out[key] = settings_mod.parse_value(key, text)
         except ValueError as e:

@@ -352,7 +352,7 @@ def online_step(
         goal_since=jnp.where(change, x.now, state.goal_since),
         goal_steps=goal_steps,
     )
-    u_new = goal_utility(weighed.a, known.fields, goal)
+    u_new = jnp.where(change, plan.utility_max, u_goal)  # U at the goal after this update
     step = Step(plan, person, ~lost, goal, change, u_new, path, path_len, complete & (goal[0] >= 0), state.last_object, utility)
     return state, step
 
