@@ -161,6 +161,17 @@ def add_params(p: argparse.ArgumentParser, wins: str) -> None:
     )
 
 
+def add_next_model(p: argparse.ArgumentParser, what: str) -> None:
+    """``--next-model FILE``: the fitted next-object model to plan with."""
+    p.add_argument(
+        "--next-model",
+        default=None,
+        metavar="FILE",
+        help="a fitted next-object model file (docs/next-object.md, e.g. jaxplace tune --next's next_model.json) "
+        f"to plan with; {what}; it wins over a next_model that --params names",
+    )
+
+
 def add_out(p: argparse.ArgumentParser, default: str) -> None:
     p.add_argument("--out", default=default, metavar="DIR", help=f"output folder (default {default}/)")
 

@@ -15,6 +15,9 @@ activity data (``--trajectories real``). ``--train FILE`` gives the sequences ``
 and the Q-learning baseline learn from, ``--interaction FILE`` a 17x17 ``I`` instead
 (``evaluation.inputs.data``). ``--params FILE`` sets the planner's parameters from a
 parameters file (such as ``jaxplace tune``'s ``params.json``); ``--set`` wins.
+``--next-model FILE`` plans with a fitted next-object model (docs/next-object.md;
+``table1.json``'s ``next_model`` records its path and digest); it wins over one that
+``--params`` names, and every environment must be its home.
 
 Bad input (an environment file with no free cell, objects unreachable from each
 other, an unknown class, too few objects for a trajectory of two, a nonsense flag
@@ -78,6 +81,7 @@ def add_parser(subparsers):
     )
     cli_args.add_dynamics(p, "")
     cli_args.add_params(p, "--set")
+    cli_args.add_next_model(p, "every environment must be its home")
     p.add_argument(
         "--chunk",
         type=cli_args.at_most(MAX_CHUNK),
@@ -100,7 +104,8 @@ def run(args) -> int:
     from jaxplace.formats.files import check_output_dir, output_lock, write_folder
 
     approaches = inputs.approaches(args.approaches)
-    from_file, model_file = ({}, None) if args.params is None else inputs.params_with_model(args.params)
+    from_file, params_model = ({}, None) if args.params is None else inputs.params_with_model(args.params)
+    model_file = params_model if args.next_model is None else inputs.next_model(args.next_model)
     values = {**from_file, **inputs.overrides(args.set)}
     check_output_dir(args.out, OUTPUT_FILES)
     inputs.check_work(args.trajectories, approaches)
@@ -130,8 +135,11 @@ def run(args) -> int:
             ev = evaluate(env_pairs, data.trajectories, args.seed, approaches, **kw)
         if args.params is not None:
             ev.record["params_file"] = {"path": args.params, "values": from_file}
-            if model_file is not None:
-                ev.record["params_file"]["next_model"] = {"path": model_file.path, "fit": model_file.header["fit"]}
+            if params_model is not None:
+                named = {"path": params_model.path, "sha256": params_model.sha256, "fit": params_model.header["fit"]}
+                if args.next_model is not None:
+                    named["overridden_by"] = "--next-model"
+                ev.record["params_file"]["next_model"] = named
         files = output_files(ev)
         write_folder(args.out, files)
     if not args.quiet:

@@ -33,7 +33,9 @@ import numpy as np
 
 from jaxplace.base import grid
 from jaxplace.base.errors import InputError, Where
+from jaxplace.formats import next_model as next_model_mod
 from jaxplace.formats.environment import Environment, load_environment, waypoints_of
+from jaxplace.formats.next_model import ModelFile
 from jaxplace.formats.trajectories import Recorded, check_start
 from jaxplace.sim import settings as settings_mod
 from jaxplace.sim.policies import APPROACHES, POLICIES
@@ -96,39 +98,50 @@ def params_file(path) -> dict:
     return load_params_file(path)
 
 
-class NextModelFile(NamedTuple):
-    """A next-object model file, read (``formats.next_model``)."""
-
-    path: str
-    header: dict
-    model: object  # core.next_object.NextObject
+#: A next-object model as used (``formats.next_model.ModelFile``).
+NextModelFile = ModelFile
 
 
-def params_with_model(path) -> tuple[dict, NextModelFile | None]:
+def params_with_model(path) -> tuple[dict, ModelFile | None]:
     """``params_file``'s values and the next-object model its ``next_model`` key names
     (``jaxplace tune --next``), read and checked; ``None`` without one."""
-    from jaxplace.formats import next_model
     from jaxplace.formats.scenario import load_params_with_model
 
     values, model_path = load_params_with_model(path)
-    if model_path is None:
-        return values, None
-    header, nxt = next_model.load(model_path)
-    return values, NextModelFile(str(model_path), header, nxt)
+    return values, None if model_path is None else next_model_mod.read(model_path)
 
 
-def next_model_for(f: NextModelFile, envs: list[Environment], num_objects: int):
-    """The model of ``f`` for the one environment of an evaluation (padded to the
-    world's objects); ``InputError`` for several environments or another home."""
-    from jaxplace.formats import next_model
+def next_model(spec, flag: str = "--next-model") -> ModelFile | None:
+    """A next-object model (docs/next-object.md) as a ``ModelFile``: the path of a
+    model file (``--next-model FILE``), a ``ModelFile`` (``formats.next_model.read``)
+    or a ``NextObject`` built in Python (its home's ``K`` objects); ``None`` for none."""
+    from jaxplace.core.next_object import NextObject
 
-    if len(envs) != 1:
-        raise InputError(
-            f"an object-level model belongs to one home ({f.header['environment']!r}); "
-            f"the evaluation has {len(envs)} environments",
-            file=f.path,
-        )
-    return next_model.for_environment(f.header, f.model, envs[0], Where(file=f.path), num_objects)
+    if spec is None or isinstance(spec, ModelFile):
+        return spec
+    if isinstance(spec, NextObject):
+        return next_model_mod.given(spec)
+    if isinstance(spec, (str, Path)):
+        return next_model_mod.read(_path(spec, flag, "not a next-object model file"))
+    raise InputError(
+        f"must be a model file's path, a formats.next_model.ModelFile or a NextObject, got {type(spec).__name__}",
+        field=flag,
+    )
+
+
+def check_next_model(f: ModelFile, envs: Sequence[Environment]) -> None:
+    """``InputError`` naming every environment of a run that is not the model's home
+    (``formats.next_model.check_homes``)."""
+    next_model_mod.check_homes(f, list(envs), Where(file=f.source))
+
+
+def next_model_for(f: ModelFile, envs: list[Environment], num_objects: int):
+    """The model of ``f`` for the environments of a run (padded to the world's
+    objects), which must each be the model's home (``check_next_model``)."""
+    from jaxplace.core.next_object import pad
+
+    check_next_model(f, envs)
+    return pad(f.model, num_objects)
 
 
 def protocol(
@@ -504,6 +517,8 @@ __all__ = [
     "overrides",
     "params_file",
     "params_with_model",
+    "check_next_model",
+    "next_model",
     "next_model_for",
     "NextModelFile",
     "protocol",

@@ -71,6 +71,7 @@ class Setup(NamedTuple):
     starts: tuple = ()  # per trajectory: when the recorded one began (ISO time) or None
     recorded: dict | None = None  # recorded trajectories: counts of what the replay changed (table1.json)
     interaction_given: str | None = None  # where a given I came from ("given", "matrix file PATH")
+    next_model: object = None  # formats.next_model.ModelFile the planner plans with (model.next); None: SPEC's T
 
 
 def setup(
@@ -105,9 +106,12 @@ def setup(
         i_matrix = data.interaction.matrix
     model = make_model(i_matrix)
     t_setup = time.perf_counter()
+    next_file = inputs.next_model(next_model)
+    if next_file is not None:  # checked before the world is built
+        inputs.check_next_model(next_file, env_list)
     world, _ = build_world(env_list, field_config=protocol.fields)
-    if next_model is not None:  # the object-level model of its home (docs/model.md section 13)
-        model = model._replace(next=inputs.next_model_for(next_model, env_list, int(np.asarray(world.obj_class).shape[-1])))
+    if next_file is not None:  # the object-level model of its home (docs/model.md section 13)
+        model = model._replace(next=inputs.next_model_for(next_file, env_list, int(np.asarray(world.obj_class).shape[-1])))
     tables = [host_tables(world, e) for e in range(len(env_list))]
     jax.block_until_ready(world)
     t_world = time.perf_counter()
@@ -148,6 +152,7 @@ def setup(
         starts,
         recorded,
         None if data.interaction is None else data.interaction.source,
+        next_file,
     )
 
 
@@ -269,6 +274,10 @@ def evaluation(
     }
     if su.recorded is not None:
         record["recorded"] = su.recorded
+    if su.next_model is not None:
+        from jaxplace.formats.next_model import record as model_record
+
+        record["next_model"] = model_record(su.next_model)
     return Evaluation(
         summary,
         result,
@@ -314,8 +323,11 @@ def evaluate(
     ``settings.protocol()``). ``inputs.data`` resolves the command line's
     ``--trajectories``/``--train``/``--interaction`` into these arguments.
     ``devices``: local devices the trajectories are sharded over (default all; the
-    results do not depend on it). ``next_model``: a next-object model file
-    (``inputs.next_model_file``, on one environment: the one it was fitted on).
+    results do not depend on it). ``next_model``: the next-object model the planner
+    plans with (docs/next-object.md): a model file's path, a
+    ``formats.next_model.ModelFile`` or a ``NextObject`` (``inputs.next_model``); every
+    environment must be its home (its objects, by name and class, in order), and
+    ``table1.json`` records it (path and digest) under ``next_model``.
     """
     from jaxplace.base import devices as devices_mod
 

@@ -21,8 +21,10 @@ import jax
 import numpy as np
 
 from jaxplace.base.batching import Call, bucketed_size, chunk_calls, dispatch, memory_chunk
+from jaxplace.base.devices import replicate
 from jaxplace.base.errors import InputError
 from jaxplace.base.padding import MAP_BUCKET, OBJECT_BUCKET, round_up
+from jaxplace.core.next_object import NextObject, pad
 from jaxplace.core.params import PARAM_NAMES, FieldConfig, Params
 from jaxplace.core.planner import (
     NOTHING_REACHABLE,
@@ -37,9 +39,11 @@ from jaxplace.core.planner import (
     prepare,
     static_sizes,
 )
+from jaxplace.evaluation import inputs
 from jaxplace.formats.environment import Environment, padded_arrays
 from jaxplace.formats.memory import device_free_bytes, gib
-from jaxplace.formats.scenario import Scenario, load_scenarios
+from jaxplace.formats.next_model import record
+from jaxplace.formats.scenario import Scenario, load_scenarios, with_next_model
 
 #: Memory one batch of ``plan_scenarios`` may take (bytes): fields and intermediates.
 CHUNK_BYTES = 512 * 1024**2
@@ -66,6 +70,30 @@ def _stack_model(scenarios: list[Scenario]) -> Model:
         np.stack([s.interaction for s in scenarios]).astype(np.float32),
         np.stack([np.asarray(s.help, bool) for s in scenarios]),
     )
+
+
+def _model_kind(s: Scenario) -> tuple | None:
+    """What the shapes of a scenario's next-object model depend on (beyond its padded
+    ``K``): ``None`` for none (SPEC's ``T``), else whether it has the second-order term
+    and its clock bins. Scenarios of one kind are planned in one compiled call."""
+    m = None if s.next_model is None else s.next_model.model
+    return None if m is None else (m.second is not None, 0 if m.clock is None else int(np.asarray(m.clock).shape[0]))
+
+
+def _stack_next(files: list, k: int) -> NextObject:
+    """Distinct models, each padded to ``k`` objects, stacked leaf by leaf: ``[M, ...]``."""
+    padded = [pad(f.model, k) for f in files]
+    return NextObject(*(None if x[0] is None else np.stack([np.asarray(v) for v in x]) for x in zip(*padded)))
+
+
+def next_models(scenarios: list[Scenario]) -> list:
+    """The distinct next-object models the scenarios plan with (``ModelFile``), in order
+    of first use; a result's ``next_model`` is an index into this list."""
+    out: dict[tuple, object] = {}
+    for s in scenarios:
+        if s.next_model is not None:
+            out.setdefault((s.next_model.source, s.next_model.sha256), s.next_model)
+    return list(out.values())
 
 
 def _stack_observation(scenarios: list[Scenario]) -> Observation:
@@ -102,18 +130,24 @@ def _plan_indexed(
     model: Model,
     obs: Observation,
     which,
+    nexts: NextObject | None = None,
+    next_which=None,
     *,
     n_max: int,
 ) -> Plan:
     """``planner.plan`` for a batch of scenarios that share prepared scenes: scenario
     ``b`` uses scene and fields ``which[b]`` with its own object classes and help
-    flags (the fields depend on neither), parameters, model and observation."""
+    flags (the fields depend on neither), parameters, model and observation, and
+    next-object model ``next_which[b]`` of the stacked ``nexts`` (``None``: SPEC's ``T``)."""
 
-    def one(p, i, cls, helps, m, o):
+    def one(p, i, cls, helps, m, o, j):
         scene = jax.tree.map(lambda x: x[i], scenes)._replace(obj_class=cls, obj_help=helps)
+        if nexts is not None:
+            m = m._replace(next=jax.tree.map(lambda x: x[j], nexts))
         return plan(p, scene, jax.tree.map(lambda x: x[i], fields), m, o, n_max=n_max)
 
-    return jax.vmap(one)(params, which, obj_class, obj_help, model, obs)
+    j = which if next_which is None else next_which
+    return jax.vmap(one)(params, which, obj_class, obj_help, model, obs, j)
 
 
 def _reason(s: Scenario, status: int) -> str:
@@ -190,13 +224,18 @@ def chunk_budget(mesh=None) -> int:
 
 
 def plan_scenarios(
-    scenarios: list[Scenario], *, chunk_bytes: int | None = None, mesh=None, progress=None
+    scenarios: list[Scenario], *, next_model=None, chunk_bytes: int | None = None, mesh=None, progress=None
 ) -> list[dict]:
     """Plan every scenario; results in input order.
 
     Each result: ``valid``, ``belief`` (``n_max`` lists of the scenario's own ``K``
     objects), ``w`` (``n_max``), ``target`` ``[row, col]``, ``utility_max``; an invalid
-    scenario has ``null`` for these and a ``reason``. Scenarios are grouped by padded
+    scenario has ``null`` for these and a ``reason``. ``next_model`` (a model file's
+    path, a ``formats.next_model.ModelFile`` or a ``NextObject``: ``inputs.next_model``)
+    is planned with by every scenario that carries no ``next_model`` of its own, and
+    must be the model of each one's environment (``scenario.with_next_model``). Where
+    any scenario plans with a model, every result also has ``next_model``: the index
+    of its model in ``next_models(scenarios)`` (``None``: SPEC's ``T``). Scenarios are grouped by padded
     map size; within a group the fields of each distinct map, resolution, object
     cells and field settings are computed once, in chunks of at most
     ``MAX_PREPARE_CHUNK`` scenes, and the scenarios using them are planned in chunks of
@@ -213,6 +252,7 @@ def plan_scenarios(
     """
     if not scenarios:
         return []
+    scenarios = with_next_model(scenarios, inputs.next_model(next_model))
     chunk_bytes = chunk_budget(mesh) if chunk_bytes is None else chunk_bytes
     results: list[dict | None] = [None] * len(scenarios)
     planned = 0  # scenarios planned so far, every group's, for ``progress``
@@ -246,6 +286,11 @@ def plan_scenarios(
                 mesh,
                 partial(report, show=chunked) if progress else None,
             )
+    used = next_models(scenarios)
+    if used:
+        index = {(f.source, f.sha256): i for i, f in enumerate(used)}
+        for s, r in zip(scenarios, results):
+            r["next_model"] = None if s.next_model is None else index[(s.next_model.source, s.next_model.sha256)]
     return results
 
 
@@ -269,14 +314,22 @@ def _plan_part(
     call = Call(np.arange(len(part)), np.arange(len(part)) < real)
     ((_, (scenes, fields)),) = dispatch([call], prepare_call, scene_inputs, mesh=mesh, host=None)
     which = {i: u for u, m in enumerate(part[:real]) for i in m}
-    by_n_max: dict[int, list[int]] = {}
+    by_program: dict[tuple, list[int]] = {}  # (n_max, kind of next-object model) -> scenarios
     for i in sorted(which):
-        by_n_max.setdefault(scenarios[i].n_max, []).append(i)
-    for n_max, idx in by_n_max.items():
+        by_program.setdefault((scenarios[i].n_max, _model_kind(scenarios[i])), []).append(i)
+    for (n_max, kind), idx in by_program.items():
+        files = [] if kind is None else next_models([scenarios[i] for i in idx])
+        nexts = None if kind is None else _stack_next(files, k)
+        if nexts is not None and mesh is not None and mesh.size > 1:
+            nexts = replicate(nexts, mesh)
+        slot = {(f.source, f.sha256): j for j, f in enumerate(files)}
 
-        def scenario_inputs(call):
+        def scenario_inputs(call, slot=slot):
             group = [scenarios[i] for i in call.index]
             arrays = [padded_arrays(s.env, (h, w), k) for s in group]
+            own = None
+            if slot:
+                own = np.array([slot[(s.next_model.source, s.next_model.sha256)] for s in group], np.int32)
             return (
                 _stack_params(group),
                 np.stack([a[3] for a in arrays]),
@@ -284,11 +337,14 @@ def _plan_part(
                 _stack_model(group),
                 _stack_observation(group),
                 np.array([which[int(i)] for i in call.index], np.int32),
+                own,
             )
 
-        def plan_call(call, batch, n_max=n_max):
-            params, obj_class, obj_help, model, obs, index = batch
-            return _plan_indexed(params, scenes, fields, obj_class, obj_help, model, obs, index, n_max=n_max)
+        def plan_call(call, batch, n_max=n_max, nexts=nexts):
+            params, obj_class, obj_help, model, obs, index, own = batch
+            return _plan_indexed(
+                params, scenes, fields, obj_class, obj_help, model, obs, index, nexts, own, n_max=n_max
+            )
 
         calls = chunk_calls(idx, plan_chunk, bucketed_size(len(idx), plan_chunk, 1 if mesh is None else mesh.size))
         for call, plans in dispatch(calls, plan_call, scenario_inputs, mesh=mesh, host=jax.device_get):
@@ -328,9 +384,16 @@ def _result(s: Scenario, plans: Plan, row: int) -> dict:
     }
 
 
-def plan_file(path, *, allow_outside: bool = False) -> dict:
-    """``{"results": [...]}`` for a scenario file (what ``jaxplace plan`` writes)."""
-    return {"results": plan_scenarios(load_scenarios(path, allow_outside=allow_outside))}
+def plan_file(path, *, next_model=None, allow_outside: bool = False) -> dict:
+    """``{"results": [...]}`` for a scenario file (what ``jaxplace plan`` writes), and
+    ``next_models`` (``formats.next_model.record`` of each) where any scenario plans
+    with one (``plan_scenarios``'s ``next_model``)."""
+    scenarios = with_next_model(load_scenarios(path, allow_outside=allow_outside), inputs.next_model(next_model))
+    out = {"results": plan_scenarios(scenarios)}
+    used = next_models(scenarios)
+    if used:
+        out["next_models"] = [record(f) for f in used]
+    return out
 
 
 __all__ = [
@@ -339,6 +402,7 @@ __all__ = [
     "MAX_PREPARE_CHUNK",
     "chunk_budget",
     "field_bytes",
+    "next_models",
     "plan_file",
     "plan_scenarios",
     "prepare_batch",

@@ -203,8 +203,14 @@ def load_map_file(path: Path, where: Where) -> np.ndarray:
 
 
 def _map_path(text: str, where: Where, base_dir: Path | None, allow_outside: bool) -> Path:
-    """``map_file`` resolved against the JSON file's folder; it must stay inside that
-    folder (no absolute path, ``..`` or symlink out of it) unless ``allow_outside``."""
+    """``map_file`` resolved against the JSON file's folder (``local_path``)."""
+    return local_path(text, where, base_dir, allow_outside, "map files")
+
+
+def local_path(text: str, where: Where, base_dir: Path | None, allow_outside: bool, what: str) -> Path:
+    """A path named in an input file, resolved against that file's folder; it must stay
+    inside that folder (no absolute path, ``..`` or symlink out of it) unless
+    ``allow_outside``. ``what``: what such files are, for the error ("map files")."""
     if "\0" in text:
         raise where.error("the path holds a NUL byte")
     p = Path(text)
@@ -217,7 +223,7 @@ def _map_path(text: str, where: Where, base_dir: Path | None, allow_outside: boo
         if p.is_absolute() or (real != root and root not in real.parents):
             raise where.error(
                 f"{text!r} lies outside the folder of the file ({str(base_dir)!r}); "
-                "map files are read from the input file's folder only"
+                f"{what} are read from the input file's folder only"
             )
     return full
 
@@ -423,6 +429,7 @@ __all__ = [
     "default_waypoints",
     "load_environment",
     "load_map_file",
+    "local_path",
     "main_component",
     "padded_arrays",
     "parse_cell",

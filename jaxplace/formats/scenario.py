@@ -11,6 +11,9 @@ A scenario is the environment format of ``formats.environment`` (``resolution``,
     "help": {"cup": false, "table": true}                       # optional, per class
     "params": {"eps_a": 0.1, "lookahead": 0.0, "n_max": 3}      # any Params or
                                                                 # FieldConfig field
+    "next_model": "next_model.json"    # optional: a fitted next-object model file
+                                       # (formats.next_model), relative to this file
+                                       # and inside its folder, or the model inline
 
 A file holds one scenario object or ``{"scenarios": [...]}``. A parameters file
 (``load_params_file``: a JSON object with the keys of ``params``, such as ``jaxplace
@@ -22,12 +25,18 @@ computed. Each number has a range (``base.settings.SETTINGS``; ``lookahead`` and
 ``theta`` within ``MAX_THETA``, ``speed`` at most ``MAX_SPEED``). A person or robot
 cell on a blocked cell is not an input error: it is snapped (SPEC 5) and may make
 the scenario invalid, which the planner reports with a reason (``evaluation.planning.plan_scenarios``).
+
+A scenario's ``next_model`` must be the model of its own environment (its objects, by
+name and class, in order: ``formats.next_model.for_environment``); a file named by
+several scenarios is read once. ``with_next_model`` gives a model to every scenario
+that has none of its own (``jaxplace plan --next-model``), refusing it, in one line,
+for every scenario whose environment is not its home.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -43,11 +52,13 @@ from jaxplace.core.interaction import (
     uniform_interaction,
 )
 from jaxplace.core.params import N_MAX, PARAM_NAMES, FieldConfig, Params
-from jaxplace.formats.environment import Environment, parse_cell, parse_class, parse_environment
+from jaxplace.formats import next_model as next_model_mod
+from jaxplace.formats.environment import Environment, local_path, parse_cell, parse_class, parse_environment
 from jaxplace.formats.jsonio import as_dict, as_str, check_keys, describe, number, read_json, require, setting
+from jaxplace.formats.next_model import ModelFile
 
 #: Keys a scenario adds to the environment format.
-SCENARIO_KEYS = ("human", "robot", "interaction_model", "help", "params")
+SCENARIO_KEYS = ("human", "robot", "interaction_model", "help", "params", "next_model")
 HUMAN_KEYS = ("cell", "theta", "speed", "last_object", "last_class")
 ROBOT_KEYS = ("cell",)
 MODEL_KEYS = ("classes", "matrix")
@@ -80,6 +91,7 @@ class Scenario:
     n_max: int = N_MAX
     file: str | None = None  # where it was read (for errors found while planning)
     index: int | None = None  # its index in that file
+    next_model: ModelFile | None = None  # the next-object model of its environment; None: SPEC's T
 
 
 # --------------------------------------------------------------------------- parsing
@@ -207,11 +219,18 @@ def load_params_with_model(path) -> tuple[dict, Path | None]:
 
 
 def parse_scenario(
-    obj, where: Where, base_dir: Path | None = None, params: dict | None = None, *, allow_outside: bool = False
+    obj,
+    where: Where,
+    base_dir: Path | None = None,
+    params: dict | None = None,
+    *,
+    allow_outside: bool = False,
+    models: dict | None = None,
 ) -> Scenario:
     """One scenario from its JSON object (see module doc). Raises ``InputError``.
     ``params``: checked overrides under the scenario's own ``params`` (which win);
-    ``allow_outside``: read a ``map_file`` outside the file's folder."""
+    ``allow_outside``: read a ``map_file`` or a ``next_model`` file outside the file's
+    folder; ``models``: model files already read, by path (filled here)."""
     obj = as_dict(obj, where)
     env = parse_environment(
         obj,
@@ -254,6 +273,9 @@ def parse_scenario(
     if obj.get("params") is not None:
         params_, config, n_max = parse_params(obj["params"], where.at("params"), params)
         _check_map_lengths(obj["params"], config, env, where.at("params"))
+    nxt = None
+    if obj.get("next_model") is not None:
+        nxt = _scenario_model(obj["next_model"], where.at("next_model"), env, base_dir, allow_outside, models)
     return Scenario(
         env=env,
         person_cell=cell,
@@ -269,7 +291,58 @@ def parse_scenario(
         n_max=n_max,
         file=where.file,
         index=where.scenario,
+        next_model=nxt,
     )
+
+
+def _scenario_model(x, where: Where, env: Environment, base_dir, allow_outside: bool, models) -> ModelFile:
+    """A scenario's ``next_model``: a file (relative to the scenario file's folder) or
+    the model inline, checked against the scenario's environment."""
+    if isinstance(x, str):
+        if not x:
+            raise where.error("must name a file")
+        path = local_path(x, where, base_dir, allow_outside, "next-object model files")
+        key = str(path)
+        f = (models or {}).get(key)
+        if f is None:
+            f = next_model_mod.read(path)
+            if models is not None:
+                models[key] = f
+        label = f"{x}: "
+    elif isinstance(x, dict):
+        f = next_model_mod.parse_inline(x, where, f"{where.file} scenario {where.scenario} (inline)")
+        label = ""
+    else:
+        raise where.error(f"must be a model file's path or a model object, got {describe(x)}")
+    bad = next_model_mod.mismatch(f.header, env)
+    if bad is not None:
+        field, reason = bad
+        w = where if field is None or label else where.at(field)
+        head = label if field is None or not label else f"{label}{field} "
+        raise w.error(f"{head}{reason} {next_model_mod.BELONGS}")
+    return f
+
+
+def with_next_model(scenarios: list[Scenario], f: ModelFile | None, flag: str = "--next-model") -> list[Scenario]:
+    """``scenarios`` with model ``f`` where they have none of their own (a scenario's
+    own ``next_model`` wins); ``InputError`` in one line naming every scenario, of
+    those it is given to, whose environment is not the model's home."""
+    if f is None:
+        return list(scenarios)
+    given = [s for s in scenarios if s.next_model is None]
+    bad = [(s, next_model_mod.mismatch(f.header, s.env)) for s in given]
+    bad = [(s, b) for s, b in bad if b is not None]
+    if bad:
+        s, (field, reason) = bad[0]
+        which = ", ".join(str(b.index) for b, _ in bad[:10]) + (", ..." if len(bad) > 10 else "")
+        first = reason if field is None else f"{field} {reason}"
+        raise InputError(
+            f"not the model of {len(bad)} of the {len(given)} scenarios it is given to (scenarios {which} of "
+            f"{s.file}); scenario {s.index}: {first} {next_model_mod.BELONGS}",
+            file=f.source,
+            field=flag,
+        )
+    return [s if s.next_model is not None else replace(s, next_model=f) for s in scenarios]
 
 
 def parse_scenarios(
@@ -292,8 +365,9 @@ def parse_scenarios(
             raise top.at("scenarios").error("must be a non-empty list of scenario objects")
     else:
         items = [obj]
+    models: dict = {}
     return [
-        parse_scenario(s, Where(file=file, scenario=i), base_dir, params, allow_outside=allow_outside)
+        parse_scenario(s, Where(file=file, scenario=i), base_dir, params, allow_outside=allow_outside, models=models)
         for i, s in enumerate(items)
     ]
 
@@ -317,4 +391,5 @@ __all__ = [
     "parse_scenario",
     "parse_scenarios",
     "params_from",
+    "with_next_model",
 ]
