@@ -1,6 +1,7 @@
 """Next-object model files (``formats.next_model``): written and read back to the same
 model; a file of another home, or malformed, is refused naming the file and field; a
-parameters file names its model (``next_model``)."""
+parameters file names its model (``next_model``); the digest is the same for a file
+and its content inline; the example flat's model is what its script writes."""
 
 from __future__ import annotations
 
@@ -84,8 +85,38 @@ def test_a_parameters_file_names_its_model(tmp_path, env):
     values, f = inputs.params_with_model(tmp_path / "params.json")
     assert values == {"eps_a": 0.2} and f.header["environment"] == env.name
     assert inputs.params_file(tmp_path / "params.json") == {"eps_a": 0.2}
-    with pytest.raises(InputError, match="belongs to one home"):
-        inputs.next_model_for(f, [env, env], env.num_objects)
+    padded = inputs.next_model_for(f, [env, env], env.num_objects + 2)  # several homes, each its own: taken
+    assert padded.residual.shape == (env.num_objects + 2,) * 2
+    other = load_builtin("home_0")
+    with pytest.raises(InputError, match=r"1 of the 3 environments \('home_0'\);.*belongs to its home"):
+        inputs.next_model_for(f, [env, other, env], env.num_objects)
     (tmp_path / "params.json").write_text(json.dumps({"next_model": "missing.json"}))
     with pytest.raises(InputError, match="missing.json"):
         inputs.params_with_model(tmp_path / "params.json")
+
+
+def test_the_digest_is_of_the_content_not_its_layout(tmp_path, env):
+    """``read`` and ``parse_inline`` of the same content give one digest; another
+    number gives another. 0 s."""
+    obj = next_model.to_json(model(env.num_objects, second=False, bins=0), env)
+    (tmp_path / "m.json").write_text(json.dumps(obj, indent=4))
+    f = next_model.read(tmp_path / "m.json")
+    assert f.sha256 == next_model.parse_inline(obj, Where(), "inline").sha256 == next_model.digest(obj)
+    obj["residual"][0][1] += 1.0
+    assert next_model.digest(obj) != f.sha256
+
+
+def test_the_example_flats_model_is_what_its_script_writes():
+    """``examples/own_home/next_model.json`` (docs/next-object.md) is the counted model
+    of the example log's training days, as ``experiments/make_example_next_model.py``
+    writes it. 0.5 s."""
+    import runpy
+
+    from tests.fixtures import ROOT
+
+    script = runpy.run_path(str(ROOT / "experiments" / "make_example_next_model.py"))
+    shipped = ROOT / "examples" / "own_home" / "next_model.json"
+    assert shipped.read_text() == next_model.dumps(script["build"]())
+    f = next_model.read(shipped)
+    assert f.header["environment"] == "own_home" and f.header["fit"]["trajectories"] == 19
+    assert np.abs(np.asarray(f.model.residual)).max() > 0.1  # the counts move it off SPEC's rows

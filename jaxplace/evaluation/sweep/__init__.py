@@ -14,9 +14,12 @@ JSON; ``load_config``)::
     approaches: [jaxplace, follower]   # default: every approach
     dynamics: kinematic      # a backend of sim.dynamics.BACKENDS (default kinematic)
     interaction: generated   # training data of I (optional, as ``evaluate --interaction``)
+    next_model: next_model.json  # a fitted next-object model (optional, as ``evaluate --next-model``)
 
 Grid and ``set`` keys are those of ``sim.settings.SETTINGS``. Relative paths in
-``envs`` are read from the config file's folder.
+``envs`` and ``next_model`` are read from the config file's folder; every environment
+must be the model's home (its objects, by name and class), and the model's digest is
+part of the fingerprint and of ``results.json`` (``next_model``).
 
 **How it runs.** Each key has its declared kind (``base.settings``, ``kind``):
 *dynamic* keys (the leaves of the planner's ``Params`` and of ``SimParams``) are

@@ -22,7 +22,7 @@ from jaxplace.sim.metrics import METRICS
 from jaxplace.sim.settings import SETTINGS
 
 #: Keys of a sweep config.
-CONFIG_KEYS = ("grid", "set", "trajectories", "seed", "envs", "approaches", "dynamics", "interaction")
+CONFIG_KEYS = ("grid", "set", "trajectories", "seed", "envs", "approaches", "dynamics", "interaction", "next_model")
 
 
 #: Largest config file read (bytes).
@@ -68,6 +68,7 @@ class Config(NamedTuple):
     dynamics: str
     interaction: str | None
     fingerprint: str
+    next_model: object = None  # formats.next_model.ModelFile every combination plans with; None: SPEC's T
 
     @property
     def keys(self) -> tuple[str, ...]:
@@ -85,6 +86,8 @@ class Config(NamedTuple):
             "approaches": list(self.approaches),
             "dynamics": self.dynamics,
             "interaction": self.interaction,
+            # only with a model, so that a config without one keeps its fingerprint
+            **({} if self.next_model is None else {"next_model": {"path": self.next_model.path, "sha256": self.next_model.sha256}}),
         }
 
 
@@ -266,6 +269,7 @@ def load_config(path) -> Config:
             what = e.message if e.file is None else f"{e.file}: {e.message}"
             raise where.at("envs").error(what) from None
         raise
+    next_file = _next_model(obj.get("next_model"), where.at("next_model"), Path(name).parent, envs)
     if traj == "real" and len(envs) != 1:
         raise where.at("trajectories").error("'real' replays subject 1 of the MIT activity data on one environment: envs: mitlab1")
     resolution = min(e.resolution for e in envs)
@@ -279,8 +283,30 @@ def load_config(path) -> Config:
             if len(grid) > 1 or section != "grid":
                 msg = f"{msg} (in the combination {describe_combo(combo)})"
             raise InputError(msg, file=name, field=field) from None
-    cfg = Config(name, grid, fixed, traj, seed, envs, labels, approaches, dynamics, interaction, "")
+    cfg = Config(name, grid, fixed, traj, seed, envs, labels, approaches, dynamics, interaction, "", next_file)
     return cfg._replace(fingerprint=_fingerprint(cfg.to_dict(), envs))
+
+
+def _next_model(obj, where: Where, base: Path, envs):
+    """``next_model``: a next-object model file (relative to the config's folder) that
+    must be the model of every environment of ``envs`` (``inputs.check_next_model``)."""
+    if obj is None:
+        return None
+    if not isinstance(obj, str) or not obj:
+        raise where.error(f"must name a next-object model file, got {jsonio.describe(obj)}")
+    path = Path(obj) if Path(obj).is_absolute() else base / obj
+    try:
+        f = inputs.next_model(str(path), flag=where.field)
+    except InputError as e:
+        if e.field == where.field:  # no such file: name the config's key
+            raise where.error(f"{obj!r}: {e.message}") from None
+        raise
+    try:
+        inputs.check_next_model(f, envs)
+    except InputError as e:
+        field = "" if e.field is None else f"{e.field} "
+        raise where.error(f"{obj!r}: {field}{e.message}") from None
+    return f
 
 
 def describe_combo(combo: dict) -> str:

@@ -128,7 +128,7 @@ def record_rows(table: Table) -> list[dict]:
 def record(cfg: Config, combos: list, protocols: list, table: Table, devices: list[str], training: str, this_run: dict) -> dict:
     """``results.json``: the provenance of the sweep, every combination's settings and
     every row. ``training``: the description of the training sequences."""
-    return {
+    out = {
         **provenance.header("jaxplace sweep", devices),
         "config_file": cfg.file,
         "fingerprint": cfg.fingerprint,
@@ -151,6 +151,11 @@ def record(cfg: Config, combos: list, protocols: list, table: Table, devices: li
         "results": record_rows(table),
         "this_run": this_run,
     }
+    if cfg.next_model is not None:
+        from jaxplace.formats.next_model import record as model_record
+
+        out["next_model"] = model_record(cfg.next_model)
+    return out
 
 
 __all__ = ["Table", "record", "csv_header", "csv_text", "format_value", "read_results", "record_rows", "summary_rows"]

@@ -207,6 +207,7 @@ def run_sweep(
                 cfg.seed,
                 protocol=protocols[members[0]],
                 training=cfg.interaction,
+                next_model=cfg.next_model,
             )
             blocks = run_group(
                 [protocols[i] for i in members],
