@@ -141,6 +141,11 @@ class ModelFile(NamedTuple):
     header: dict  # "environment", "objects" [(name, class)] (None: given in Python, not tied by name), "fit"
     model: object  # core.next_object.NextObject (its home's K objects, unpadded)
 
+    def for_environment(self, env, num_objects: int | None = None):
+        """The model for ``env`` (padded to ``num_objects``, default its own), or
+        ``InputError`` naming where the model came from if ``env`` is not its home."""
+        return for_environment(self.header, self.model, env, Where(file=self.source), num_objects)
+
 
 def digest(obj) -> str:
     """The SHA-256 of a model's JSON object in canonical form (keys sorted, no spaces):
