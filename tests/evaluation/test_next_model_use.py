@@ -75,7 +75,6 @@ def planned(home):
 
 
 def test_plan_with_a_model_equals_the_planner_on_the_same_model_built_in_python(home, planned):
-    """0.5 s."""
     _, flag = planned
     for s, r in zip(load_scenarios(home / "scenarios.json"), flag["results"]):
         scene = to_scene(s.env)
@@ -92,7 +91,7 @@ def test_plan_with_a_model_equals_the_planner_on_the_same_model_built_in_python(
 
 def test_without_a_model_plan_writes_what_it_wrote_before(planned):
     """No ``next_model`` key, no ``next_models``: the default output is unchanged; and the
-    model changes the plans (so the equalities here can fail). 0 s."""
+    model changes the plans (so the equalities here can fail)."""
     none, flag = planned
     assert set(none) == {"results", "devices"} and all("next_model" not in r for r in none["results"])
     assert [r["belief"] for r in none["results"]] != [r["belief"] for r in flag["results"]]
@@ -100,7 +99,7 @@ def test_without_a_model_plan_writes_what_it_wrote_before(planned):
 
 def test_a_scenario_carrying_the_model_equals_the_flag(home, planned):
     """Scenario 0 names the file, scenario 1 holds it inline; ``--params`` naming the
-    model gives the same plans, and ``--next-model`` wins over it. 2 s."""
+    model gives the same plans, and ``--next-model`` wins over it."""
     _, flag = planned
     carried = copy.deepcopy(SCENARIOS)
     carried[0]["next_model"] = "model.json"
@@ -124,7 +123,6 @@ def test_a_scenario_carrying_the_model_equals_the_flag(home, planned):
 
 
 def test_plan_scenarios_takes_a_next_object_or_a_loaded_file(home, planned):
-    """0.3 s."""
     _, flag = planned
     scenarios = load_scenarios(home / "scenarios.json")
     for given in (NextObject(residual(4)), next_model.read(home / "model.json"), str(home / "model.json")):
@@ -147,7 +145,7 @@ def _one_line(capsys) -> str:
 )  # fmt: skip
 def test_a_model_of_another_home_is_refused_by_every_door(home, door, capsys, tmp_path):
     """Exit status 2, one line naming where the model came from and why; nothing
-    written. 0.1 s each."""
+    written."""
     flat = write_env(tmp_path / "flat.json", flat_env())
     other = home / "flat_model.json"
     (tmp_path / "params.json").write_text(json.dumps({"next_model": str(other)}))
@@ -188,7 +186,7 @@ def test_a_model_of_another_home_is_refused_by_every_door(home, door, capsys, tm
 
 def test_the_python_entry_points_refuse_another_home(home):
     """``evaluate``/``setup`` with a file, a loaded file or a ``NextObject`` of another
-    size; ``plan_scenarios`` likewise. 0.3 s."""
+    size; ``plan_scenarios`` likewise."""
     envs = [flat_env()]
     for given in (home / "model.json", next_model.read(home / "model.json")):
         with pytest.raises(InputError, match="belongs to its home"):
@@ -204,7 +202,7 @@ def test_the_python_entry_points_refuse_another_home(home):
 @pytest.mark.parametrize("door", ["plan --next-model", "scenario file", "scenario inline", "evaluate", "sweep"])
 def test_a_malformed_model_file_is_refused_naming_its_field(home, door, capsys, tmp_path):
     """Every door reads a model through the one parser: the error names the file (or
-    the scenario file and scenario) and the field. 0.1 s each."""
+    the scenario file and scenario) and the field."""
     flat = write_env(tmp_path / "flat.json", flat_env())
     bad = json.loads((home / "flat_model.json").read_text())
     bad["residual"][2][1] = "x"
@@ -250,7 +248,7 @@ def test_a_sweep_with_the_key_plans_with_the_model(home, tmp_path, monkeypatch):
     it has no such key, so its fingerprint is what it was). The loop itself is
     stubbed (it would compile for 40 s here): that each row equals its combination
     run alone is ``test_sweep.py``'s, and the closed loop with a model runs in
-    ``test_docs.py`` (docs/next-object.md's sweep and evaluation). 1 s."""
+    ``test_docs.py`` (docs/next-object.md's sweep and evaluation)."""
     from jaxplace.evaluation.sweep import run as sweep_run
     from jaxplace.sim.metrics import METRICS
 

@@ -97,7 +97,7 @@ def test_a_parameters_file_names_its_model(tmp_path, env):
 
 def test_the_digest_is_of_the_content_not_its_layout(tmp_path, env):
     """``read`` and ``parse_inline`` of the same content give one digest; another
-    number gives another. 0 s."""
+    number gives another."""
     obj = next_model.to_json(model(env.num_objects, second=False, bins=0), env)
     (tmp_path / "m.json").write_text(json.dumps(obj, indent=4))
     f = next_model.read(tmp_path / "m.json")
@@ -109,7 +109,7 @@ def test_the_digest_is_of_the_content_not_its_layout(tmp_path, env):
 def test_the_example_flats_model_is_what_its_script_writes():
     """``examples/own_home/next_model.json`` (docs/next-object.md) is the counted model
     of the example log's training days, as ``experiments/make_example_next_model.py``
-    writes it. 0.5 s."""
+    writes it."""
     import runpy
 
     from tests.fixtures import ROOT
