@@ -19,6 +19,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from jaxplace.base import memo
 from jaxplace.base.errors import InputError
 from jaxplace.evaluation import inputs, provenance
 from jaxplace.evaluation.report import PAPER_TABLE1, summarise
@@ -74,6 +75,32 @@ class Setup(NamedTuple):
     next_model: object = None  # formats.next_model.ModelFile the planner plans with (model.next); None: SPEC's T
 
 
+#: The world tables and Q-learning baselines of the last few evaluations in this
+#: process, by the content of their inputs (``base.memo``): evaluating the same homes
+#: again (other trajectories, approaches or parameters) reuses them; ``TABLES.clear()``
+#: frees them.
+TABLES = memo.Memo(4)
+
+
+def _world_and_baseline(env_list, protocol: Protocol, training_seqs, seed: int):
+    """The world's tables with the Q-learning baseline's goal values, each home's host
+    tables, and the seconds the two stages took."""
+    import jax
+
+    from jaxplace.sim import qlearning
+    from jaxplace.sim.world import build_world, host_tables, with_goal_values
+
+    t0 = time.perf_counter()
+    world, _ = build_world(env_list, field_config=protocol.fields)
+    tables = [host_tables(world, e) for e in range(len(env_list))]
+    jax.block_until_ready(world)
+    t_world = time.perf_counter()
+    qms = qlearning.learn_all(env_list, world, training_seqs, seed, protocol.sampling)
+    world = with_goal_values(world, [q.values for q in qms], [q.log_prior for q in qms])
+    jax.block_until_ready(world)
+    return world, tables, (t_world - t0, time.perf_counter() - t_world)
+
+
 def setup(
     envs=None,
     trajectories=DEFAULT_TRAJECTORIES,
@@ -87,12 +114,8 @@ def setup(
     """The stages of an evaluation before the closed loop (arguments as ``evaluate``):
     checked environments, training sequences and ``I``, the world's tables, the
     Q-learning baseline's goal values, the test trajectories."""
-    import jax
-
     from jaxplace.core.interaction import learn_interaction
     from jaxplace.core.planner import make_model
-    from jaxplace.sim import qlearning
-    from jaxplace.sim.world import build_world, host_tables, with_goal_values
 
     t0 = time.perf_counter()
     env_list, labels = inputs.environments(envs)
@@ -109,17 +132,16 @@ def setup(
     next_file = inputs.next_model(next_model)
     if next_file is not None:  # checked before the world is built
         inputs.check_next_model(next_file, env_list)
-    world, _ = build_world(env_list, field_config=protocol.fields)
-    if next_file is not None:  # the object-level model of its home (docs/model.md section 13)
-        model = model._replace(next=inputs.next_model_for(next_file, env_list, int(np.asarray(world.obj_class).shape[-1])))
-    tables = [host_tables(world, e) for e in range(len(env_list))]
-    jax.block_until_ready(world)
-    t_world = time.perf_counter()
     try:
-        qms = qlearning.learn_all(env_list, world, training_seqs, seed, protocol.sampling)
+        (world, tables, t_stages), reused = TABLES.get_or_compute(
+            memo.key(env_list, protocol.fields, protocol.sampling, training_seqs, seed),
+            lambda: _world_and_baseline(env_list, protocol, training_seqs, seed),
+        )
     except ValueError as e:
         raise _as_input_error(e, env_list, labels) from None
-    world = with_goal_values(world, [q.values for q in qms], [q.log_prior for q in qms])
+    if next_file is not None:  # the object-level model of its home (docs/model.md section 13)
+        model = model._replace(next=inputs.next_model_for(next_file, env_list, int(np.asarray(world.obj_class).shape[-1])))
+    t_world_s, t_q_s = (0.0, 0.0) if reused else t_stages
     t_q = time.perf_counter()
     try:
         trajs, trajectory_source, starts, recorded = _trajectories(data.trajectories, env_list, tables, seed, protocol)
@@ -131,9 +153,10 @@ def setup(
         raise InputError(f"trajectory {i} has fewer than 2 objects", file=labels[int(trajs.env[i])], field="objects")
     timing = {
         "setup": round(t_setup - t0, 3),
-        "world": round(t_world - t_setup, 3),
-        "qlearning": round(t_q - t_world, 3),
+        "world": round(t_world_s, 3),
+        "qlearning": round(t_q_s, 3),
         "trajectories": round(time.perf_counter() - t_q, 3),
+        "tables_reused": reused,  # the world and the baseline from an earlier call in this process (TABLES)
     }
     return Setup(
         env_list,
