@@ -23,7 +23,9 @@ to the first-order, time-free terms.
 
 ``Model.next`` is ``None`` by default: the planner then runs SPEC's class-level code
 path, unchanged. ``count_model`` fits the terms by smoothed counts with backoff
-(the paper's learning is its first-order, class-level case).
+(the paper's learning is its first-order, class-level case); ``log_likelihood`` is
+the prediction objective (the mean log-probability of observed next objects,
+``Events``) that the terms are fitted on by gradient (``tune --next predicted``).
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int
@@ -157,6 +160,84 @@ def transition_matrix(op: TransitionOperator) -> Float[Array, "K K"]:
     return apply_transition(op, jnp.eye(k, dtype=op.base.dtype))
 
 
+# --------------------------------------------------------------------------- the prediction objective
+
+
+class Events(NamedTuple):
+    """Next-object events: after ``last`` (with ``prev`` before it, at ``clock``) the
+    person used ``next``; dynamic leaves, ``E`` events (padding has weight 0)."""
+
+    last: Int[Array, " E"]
+    next: Int[Array, " E"]
+    prev: Int[Array, " E"]  # the object before ``last``; -1: not known
+    clock: Float[Array, " E"]  # s since midnight; NaN: not known
+    weight: Float[Array, " E"]  # 1 for an event, 0 for padding
+
+
+def transition_events(sequences: Sequence[Sequence[int]], clocks: Sequence[float] | None = None) -> Events:
+    """The events of sequences of object indices (host numpy; consecutive repeats
+    merged, as ``count_model`` counts them): one per consecutive pair, with the object
+    before the pair's first (or -1) and the sequence's clock (``clocks``: each
+    sequence's start, s since midnight; ``None``: NaN)."""
+    rows = []
+    for n, seq in enumerate(sequences):
+        s = _merge(seq)
+        c = float("nan") if clocks is None else float(clocks[n])
+        rows += [(s[t], s[t + 1], s[t - 1] if t > 0 else -1, c) for t in range(len(s) - 1)]
+    a = np.asarray(rows, np.float64).reshape(-1, 4)
+    i32 = lambda x: jnp.asarray(x, jnp.int32)  # noqa: E731
+    return Events(i32(a[:, 0]), i32(a[:, 1]), i32(a[:, 2]), jnp.asarray(a[:, 3], jnp.float32), jnp.ones(len(a), jnp.float32))
+
+
+def event_log_prob(
+    nxt: NextObject,
+    t0: Float[Array, "K K"],
+    pairs: Bool[Array, "K K"],
+    last: Int[Array, ""],
+    next_object: Int[Array, ""],
+    prev: Int[Array, ""],
+    clock: Float[Array, ""],
+) -> Float[Array, ""]:
+    """``log P(next | last, prev, clock)`` under the model's rows (before
+    reachability), with every term the model has and the event fills (``first_row``'s
+    logits, as a log-softmax); ``-inf`` where the row gives ``next`` no mass."""
+    k = t0.shape[0]
+    j = jnp.clip(last, 0, k - 1)
+    logits = _log(t0[j]) + nxt.residual[j]
+    if nxt.second is not None:
+        logits = logits + jnp.where(prev >= 0, nxt.second[jnp.clip(prev, 0, k - 1), j], 0.0)
+    if nxt.clock is not None:
+        known = jnp.isfinite(clock)
+        b = clock_bin(jnp.where(known, clock, 0.0), nxt.clock.shape[0])
+        logits = logits + jnp.where(known, nxt.clock[b, j], 0.0)
+    ok = pairs[j] & jnp.isfinite(logits)
+    masked = jnp.where(ok, logits, -jnp.inf)
+    top = jnp.max(masked)
+    top = jnp.where(jnp.isfinite(top), top, 0.0)
+    mass = jnp.sum(jnp.where(ok, jnp.exp(jnp.where(ok, logits - top, 0.0)), 0.0))
+    lse = top + jnp.log(jnp.where(mass > 0, mass, 1.0))
+    i = jnp.clip(next_object, 0, k - 1)
+    return jnp.where(ok[i], jnp.where(ok[i], logits[i], 0.0) - lse, -jnp.inf)
+
+
+def log_likelihood(
+    nxt: NextObject,
+    interaction: Float[Array, "17 17"],
+    obj_class: Int[Array, " K"],
+    obj_valid: Bool[Array, " K"],
+    events: Events,
+) -> Float[Array, ""]:
+    """The mean log-likelihood of ``events`` under the model (weighted by
+    ``events.weight``): the prediction objective the model is fitted on by gradient
+    (``tune --next predicted``). Differentiable in every leaf of ``nxt``."""
+    t0, pairs = class_level_base(interaction, obj_class, obj_valid)
+    lp = jax.vmap(event_log_prob, in_axes=(None, None, None, 0, 0, 0, 0))(
+        nxt, t0, pairs, events.last, events.next, events.prev, events.clock
+    )
+    w = events.weight
+    return jnp.sum(jnp.where(w > 0, w * lp, 0.0)) / jnp.maximum(jnp.sum(w), 1e-30)
+
+
 # --------------------------------------------------------------------------- counting
 
 
@@ -245,15 +326,19 @@ def pad(nxt: NextObject, num_objects: int) -> NextObject:
 
 __all__ = [
     "DAY",
+    "Events",
     "NextObject",
     "clock_bin",
     "count_model",
+    "event_log_prob",
     "first_order",
     "first_row",
     "learned_base",
+    "log_likelihood",
     "pad",
     "restrict",
     "transition_and_prior",
+    "transition_events",
     "transition_matrix",
     "zero_model",
 ]

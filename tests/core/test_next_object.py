@@ -122,3 +122,53 @@ def test_gradients_of_the_residual_equal_central_differences_through_the_relaxed
         fd = (float(fj(r0 + e)) - float(fj(r0 - e))) / (2 * h)
         assert g[j, i] == pytest.approx(fd, rel=5e-2, abs=2e-4), (j, i)
     assert np.abs(g[3]).sum() > 0 and np.abs(g[7]).sum() > 0
+
+
+def _ll_reference(m, t0, ev):
+    """The mean log-likelihood in float64 numpy (the model's rows over ``i != j``)."""
+    k = t0.shape[0]
+    total = 0.0
+    for last, nxt, prev, clock in zip(*(np.asarray(x) for x in ev[:4])):
+        with np.errstate(divide="ignore"):  # T0[j, j] = 0: masked below
+            logits = np.log(t0[last]) + m["residual"][last]
+        if "second" in m and prev >= 0:
+            logits = logits + m["second"][prev, last]
+        if "clock" in m and np.isfinite(clock):
+            bins = m["clock"].shape[0]
+            logits = logits + m["clock"][int((clock % no.DAY) / no.DAY * bins), last]
+        ok = np.arange(k) != last
+        top = logits[ok].max()
+        total += logits[nxt] - top - np.log(np.exp(logits[ok] - top).sum())
+    return total / len(ev.last)
+
+
+def test_log_likelihood_and_its_gradient_equal_a_float64_reference_and_central_differences():
+    """The prediction objective of ``tune --next predicted``: its value is the float64
+    reference's, and its gradient in every term (residual, second order, clock) is the
+    reference's central differences."""
+    import jax
+
+    k = len(CLASSES)
+    seqs = [[0, 1, 1, 3, 0, 5], [0, 1, 3, 2], [2, 3, 0, 1, 4], [5, 4, 2]]
+    ev = no.transition_events(seqs, clocks=[3600.0, 50000.0, 7200.0, float("nan")])
+    assert int(ev.last.shape[0]) == 4 + 3 + 4 + 2 and np.asarray(ev.prev)[0] == -1 and np.asarray(ev.prev)[1] == 0
+    rng = np.random.default_rng(3)
+    m = {"residual": rng.normal(0, 0.5, (k, k)), "second": rng.normal(0, 0.5, (k, k, k)), "clock": rng.normal(0, 0.5, (2, k, k))}
+    i, cls, valid, r = _args(np.ones(k, bool))
+    t0 = np.asarray(object_transition(i, cls, valid, r), np.float64)
+
+    def ll(d):
+        nxt = no.NextObject(*(jnp.asarray(d[f], jnp.float32) for f in ("residual", "second", "clock")))
+        return no.log_likelihood(nxt, i, cls, valid, ev)
+
+    value, g = jax.jit(jax.value_and_grad(ll))({f: jnp.asarray(x, jnp.float32) for f, x in m.items()})
+    assert float(value) == pytest.approx(_ll_reference(m, t0, ev), rel=1e-5)
+    h = 1e-5
+    for field, idx in [("residual", (0, 1)), ("residual", (3, 2)), ("residual", (3, 3)), ("second", (0, 1, 3)),
+                       ("second", (1, 3, 0)), ("clock", (0, 3, 0)), ("clock", (1, 1, 3))]:  # fmt: skip
+        up, down = ({f: x.copy() for f, x in m.items()} for _ in range(2))
+        up[field][idx] += h
+        down[field][idx] -= h
+        fd = (_ll_reference(up, t0, ev) - _ll_reference(down, t0, ev)) / (2 * h)
+        assert float(g[field][idx]) == pytest.approx(fd, rel=1e-3, abs=1e-6), (field, idx)
+    assert float(g["residual"][3, 3]) == 0.0 and abs(float(g["residual"][0, 1])) > 1e-3  # j -> j carries nothing
