@@ -113,9 +113,11 @@ def add_parser(subparsers):
         choices=NEXT_METHODS,
         default="none",
         help="the object-level next-object model (docs/next-object.md): none (SPEC's class-level T, the default), "
-        "counted (the training days' transitions, backing off to T), decision (its residual fitted with the "
-        "eight parameters on the assistance objective, drawn towards the counted one) or best (all three "
-        "fitted, the best on the validation days kept; no checkpoint); needs --trajectories real",
+        "counted (the training days' transitions, backing off to T), predicted (the counted model fitted by "
+        "gradient on the training days' next objects, drawn towards it, early-stopped on the validation days'), "
+        "decision (its residual fitted with the eight parameters on the assistance objective, drawn towards "
+        "the counted one) or best (all four fitted, the best on the validation days kept; no checkpoint); "
+        "needs --trajectories real",
     )
     p.add_argument(
         "--next-strength", type=positive, default=5.0, help="pseudo-count of the counted model's backoff (default 5)"
@@ -124,7 +126,15 @@ def add_parser(subparsers):
         "--next-penalty",
         type=non_negative,
         default=0.01,
-        help="decision: weight of the mean squared logit distance to the counted model (default 0.01)",
+        help="predicted, decision: weight of the mean squared logit distance to the counted model (default 0.01)",
+    )
+    p.add_argument(
+        "--train-days",
+        type=positive_int,
+        default=None,
+        metavar="N",
+        help="--trajectories real: train on only the last N of the first week's 5 training days (the "
+        "validation days stay the same); default: all",
     )
     cli_args.add_dynamics(p, " of the exact closed-loop checks and Table I (the surrogate's soft robot is the same for both)")
     cli_args.add_devices(p, "the training and validation data (data-parallel gradients)")
@@ -163,6 +173,7 @@ def config_of(args):
         next=args.next,
         next_strength=args.next_strength,
         next_penalty=args.next_penalty,
+        train_days=args.train_days,
     )
 
 
@@ -174,7 +185,7 @@ def run(args) -> int:
     check_output_dir(args.out, OUTPUT_FILES)
     config = config_of(args)
     if args.resume and config.next == "best":
-        raise UsageError("--next best fits three times and keeps no checkpoint: it cannot --resume")
+        raise UsageError("--next best fits four times and keeps no checkpoint: it cannot --resume")
     with output_lock(args.out):  # one run writes OUT and its checkpoint at a time
         return _run(args, config)
 

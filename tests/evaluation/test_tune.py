@@ -339,6 +339,8 @@ BAD_TUNE = {
     "real on two homes": (["--trajectories", "real", "--envs", "home_0,home_1"], "--envs"),
     "an object-level model on generated homes": (["--next", "decision"], "--next"),
     "an unknown next-object method": (["--next", "oracle"], "--next"),
+    "training days of generated homes": (["--train-days", "2"], "--train-days"),
+    "no training days": (["--trajectories", "real", "--train-days", "0"], "--train-days"),
     "best of the methods cannot resume": (["--trajectories", "real", "--next", "best", "--resume"], "--resume"),
 }
 
@@ -482,9 +484,9 @@ def test_next_best_keeps_the_method_with_the_lowest_exact_validation_objective(m
     from jaxplace.evaluation.tune import run
 
     config = tune.TuneConfig(trajectories="real", next="best")
-    fake = {"none": (4.4, 20.0), "counted": (4.2, 60.0), "decision": (3.9, 21.0)}  # counted: sooner than none but far
+    fake = {"none": (4.4, 20.0), "counted": (4.2, 60.0), "predicted": (4.3, 40.0), "decision": (3.9, 21.0)}
     data = SimpleNamespace(
-        setup=SimpleNamespace(model=SimpleNamespace(_replace=lambda **k: "model"), protocol=None, world=None),
+        setup=SimpleNamespace(model=SimpleNamespace(_replace=lambda **k: k["next"]), protocol=None, world=None),
         validation=SimpleNamespace(trajectories=None),
         dynamics=None,
     )
@@ -498,11 +500,14 @@ def test_next_best_keeps_the_method_with_the_lowest_exact_validation_objective(m
     order = iter(fake)
     monkeypatch.setattr(run, "exact_metrics", exact_metrics)
     monkeypatch.setattr(run, "mean_metrics", lambda r: dict(zip(("time_to_assist_s", "distance_travelled_m"), fake[next(order)])))
-    monkeypatch.setattr(run, "with_next", lambda values, z, counted: values if counted is None else {**values, "next": counted})
-    chosen, why = run.choose_method(config._replace(surrogate=config.surrogate._replace(travel_weight=0.01)), data, fits, "counted model", lambda m: None)
+    monkeypatch.setattr(run, "with_next", lambda values, z, model: values if model is None else {**values, "next": model})
+    models = {"none": None, "counted": "counted model", "predicted": "predicted model", "decision": "counted model"}
+    chosen, why = run.choose_method(config._replace(surrogate=config.surrogate._replace(travel_weight=0.01)), data, fits, models, lambda m: None)
     assert chosen == "decision" and why["chosen"] == "decision"
+    assert seen[1:] == ["counted model", "predicted model", "counted model"]  # each method's own model
     assert why["validation"]["counted"]["objective"] == pytest.approx(4.2 + 0.6)
     assert "lowest exact validation objective" in why["why"]
     heavy = config._replace(surrogate=config.surrogate._replace(travel_weight=1.0))
     order = iter(fake)
-    assert run.choose_method(heavy, data, fits, "counted model", lambda m: None)[0] == "none"  # 24.4 < 24.9 < 64.2
+    assert run.choose_method(heavy, data, fits, models, lambda m: None)[0] == "none"  # 24.4 < 24.9 < 44.3 < 64.2
+    assert list(run.BEST_OF) == list(fake)

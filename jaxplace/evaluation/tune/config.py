@@ -64,9 +64,10 @@ class TuneConfig(NamedTuple):
     chunk: int = 128
     devices: int | None = None  # local devices the training and validation lanes are sharded over; None: all
     dynamics: str = "kinematic"  # robot dynamics of the exact closed-loop checks (sim.dynamics.BACKENDS)
-    next: str = "none"  # the object-level next-object model (NEXT_METHODS): none (SPEC's T), counted, decision, best
+    next: str = "none"  # the object-level next-object model (NEXT_METHODS): none (SPEC's T), counted, predicted, decision, best
     next_strength: float = 5.0  # pseudo-count of the counted model's backoff to SPEC's class-level rows
-    next_penalty: float = 0.01  # decision: weight of the mean squared logit distance to the counted model
+    next_penalty: float = 0.01  # predicted, decision: weight of the mean squared logit distance to the counted model
+    train_days: int | None = None  # real: the last N of the first week's training days (validation unchanged); None: all
 
 
 class Split(NamedTuple):
@@ -154,8 +155,11 @@ def order_splits(su) -> tuple[Split, Split]:
     return out[0], out[1]
 
 
-def week_splits(su, seed: int) -> tuple[Split, Split]:
-    """Subject 1's first week replayed on the real home, split by day."""
+def week_splits(su, seed: int, train_days: int | None = None) -> tuple[Split, Split]:
+    """Subject 1's first week replayed on the real home, split by day: the first
+    ``TRAIN_DAYS`` of the days train, the others validate; ``train_days``: train on
+    only the last ``train_days`` of the training days (the ones right before the
+    validation days, which stay the same), to see what fewer days give."""
     from jaxplace.datasets import mitlab
     from jaxplace.sim import sampling
 
@@ -163,8 +167,13 @@ def week_splits(su, seed: int) -> tuple[Split, Split]:
     recorded = mitlab.recorded_trajectories(su.envs[0], sp.dwell_min, sp.dwell_max, week=1)
     days = sorted({r.start[:10] for r in recorded})
     n_train = max(1, min(len(days) - 1, int(round(TRAIN_DAYS * len(days)))))
+    first = 0
+    if train_days is not None:
+        if not 1 <= int(train_days) <= n_train:
+            raise InputError(f"{train_days} training days: between 1 and {n_train} (the first week's)", field="--train-days")
+        first = n_train - int(train_days)
     out = []
-    for name, chosen in (("train", days[:n_train]), ("validation", days[n_train:])):
+    for name, chosen in (("train", days[first:n_train]), ("validation", days[n_train:])):
         recs = [r for r in recorded if r.start[:10] in chosen]
         if not recs:
             raise InputError(f"the {name} split of the first week is empty", field="--trajectories")
@@ -218,10 +227,12 @@ def check_work(config: TuneConfig) -> None:
 #: How ``tune`` fits the object-level next-object model (docs/next-object.md):
 #: ``none`` keeps SPEC's class-level ``T``; ``counted`` counts the training split's
 #: transitions (backoff to SPEC's rows) and tunes the eight parameters with it;
-#: ``decision`` fits its residual jointly with them on the assistance objective,
-#: from the counted model and drawn towards it; ``best`` fits all three and keeps the
-#: one with the lowest exact objective on the validation days.
-NEXT_METHODS = ("none", "counted", "decision", "best")
+#: ``predicted`` fits the counted model's terms by gradient on the log-likelihood of
+#: the training split's next objects (``tune.predict``) and then tunes the eight
+#: parameters with it; ``decision`` fits its residual jointly with them on the
+#: assistance objective, from the counted model and drawn towards it; ``best`` fits
+#: the four and keeps the one with the lowest exact objective on the validation days.
+NEXT_METHODS = ("none", "counted", "predicted", "decision", "best")
 
 
 def check_config(config: TuneConfig):
@@ -238,6 +249,8 @@ def check_config(config: TuneConfig):
             "--trajectories real (the MIT home's first and second week)",
             field="--next",
         )
+    if config.train_days is not None and config.trajectories != "real":
+        raise InputError("training days are the MIT home's (--trajectories real)", field="--train-days")
 
     if config.objective not in OBJECTIVES:
         raise InputError(

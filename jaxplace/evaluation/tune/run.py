@@ -13,7 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxplace.core.planner import Model
-from jaxplace.evaluation.tune import report
+from jaxplace.evaluation.tune import predict, report
 from jaxplace.evaluation.tune.config import (
     Split,
     TuneConfig,
@@ -78,27 +78,43 @@ class TuneResult(NamedTuple):
     next_model: dict | None = None  # the fitted next-object model's file (formats.next_model), if any
 
 
-def counted_model(config: TuneConfig, data: TuneData):
+def counted_model(config: TuneConfig, data: TuneData, padded: bool = True):
     """The counted next-object model of the training split's trajectories (padded to
-    the world's objects)."""
+    the world's objects, unless ``padded`` is false)."""
     from jaxplace.core.next_object import count_model, pad
 
     su = data.setup
-    objects = np.asarray(data.train.trajectories.objects)
-    seqs = [[int(o) for o in row if o >= 0] for row in objects]
-    env = su.envs[0]
-    nxt = count_model(seqs, su.interaction, env.obj_class, strength=config.next_strength)
-    return pad(nxt, int(np.asarray(su.world.obj_class).shape[-1]))
+    nxt = count_model(predict.sequences(data.train.trajectories), su.interaction, su.envs[0].obj_class, strength=config.next_strength)
+    return pad(nxt, int(np.asarray(su.world.obj_class).shape[-1])) if padded else nxt
 
 
-def with_next(values: dict, z: dict, counted) -> dict:
-    """A decoded setting with the model it plans with: the fitted residual in ``z``
-    (``decision``), else ``counted`` (``counted``; ``None``: SPEC's ``T``)."""
+def predicted_model(config: TuneConfig, data: TuneData):
+    """The prediction-fitted model (``tune.predict``): the counted model's terms
+    fitted on the training split's next objects, early-stopped on the validation
+    split's; ``(model padded to the world's objects, Predicted)``."""
+    from jaxplace.core.next_object import pad
+
+    su = data.setup
+    p = predict.fit_predicted(
+        counted_model(config, data, padded=False),
+        su.interaction,
+        su.envs[0].obj_class,
+        predict.sequences(data.train.trajectories),
+        predict.sequences(data.validation.trajectories),
+        penalty=config.next_penalty,
+    )
+    return pad(p.model, int(np.asarray(su.world.obj_class).shape[-1])), p
+
+
+def with_next(values: dict, z: dict, model) -> dict:
+    """A decoded setting with the next-object model it plans with: the fitted
+    residual in ``z`` (``decision``), else ``model`` (the fixed model of ``counted`` or
+    ``predicted``; ``None``: SPEC's ``T``)."""
     from jaxplace.core.next_object import NextObject
 
     if "residual" in z:
         return {**values, "next": NextObject(z["residual"])}
-    return values if counted is None else {**values, "next": counted}
+    return values if model is None else {**values, "next": model}
 
 
 class TuneData(NamedTuple):
@@ -136,7 +152,7 @@ def prepare(config: TuneConfig, say: Callable[[str], None]) -> TuneData:
     data = dict(training=config.train, interaction=config.interaction)
     su = pipeline.setup(env_list, config.trajectories, seed, **data)
     if real:
-        train, val = week_splits(su, seed)
+        train, val = week_splits(su, seed, config.train_days)
     elif not isinstance(config.trajectories, int) and len(su.envs) == 1:
         train, val = order_splits(su)
     else:
@@ -232,40 +248,41 @@ def exact_checks(
 
 
 #: The methods ``--next best`` fits, in this order.
-BEST_OF = ("none", "counted", "decision")
+BEST_OF = ("none", "counted", "predicted", "decision")
 
 
-def fit_method(method: str, config: TuneConfig, data: TuneData, st: TuneStreams, counted, progress=None, **kw) -> Fit:
-    """The fit of the eight parameters with next-object method ``method`` (``none``,
-    ``counted``: with the counted model; ``decision``: jointly with the residual,
-    from the counted model and drawn towards it). ``kw``: ``fit``'s ``resume`` and
-    ``checkpoint``."""
+def fit_method(method: str, config: TuneConfig, data: TuneData, st: TuneStreams, model, progress=None, **kw) -> Fit:
+    """The fit of the eight parameters with next-object method ``method``: ``none``
+    (``model`` None), ``counted`` or ``predicted`` (with ``model`` fixed), ``decision``
+    (jointly with the residual, from ``model``, the counted one, and drawn towards
+    it). ``kw``: ``fit``'s ``resume`` and ``checkpoint``."""
     from jaxplace.evaluation.surrogate import objective
 
     n_max, kind = data.setup.protocol.static.n_max, config.objective
-    model = None if method == "none" else counted
+    model = None if method == "none" else model
     z0 = encode(default_values(float(data.setup.envs[0].resolution)))
     if method == "decision":
-        z0 = {**z0, "residual": counted.residual}
+        z0 = {**z0, "residual": model.residual}
 
     def loss(z, i):
         value = objective(with_next(decode(z), z, model), i, kind=kind, n_max=n_max).loss
         if "residual" in z:  # drawn towards the counted model
-            value = value + config.next_penalty * jnp.mean((z["residual"] - counted.residual) ** 2)
+            value = value + config.next_penalty * jnp.mean((z["residual"] - model.residual) ** 2)
         return value
 
     return fit(loss, st.inputs["train"], st.inputs["validation"], z0, config.fit, progress, **kw)
 
 
-def choose_method(config: TuneConfig, data: TuneData, fits: dict, counted, say) -> tuple[str, dict]:
+def choose_method(config: TuneConfig, data: TuneData, fits: dict, models: dict, say) -> tuple[str, dict]:
     """The method whose tuned setting has the lowest exact validation objective (the
     exact closed loop's time until assistance plus ``travel_weight`` times the
-    distance travelled, the surrogate's objective made exact), and the record of why."""
+    distance travelled, the surrogate's objective made exact), and the record of why.
+    ``models``: method -> the model ``fit_method`` was given."""
     su, seed = data.setup, int(config.seed)
     scores = {}
     for method, f in fits.items():
         say(f"exact closed loop on the validation split: --next {method}")
-        nxt = with_next({}, f.best, None if method == "none" else counted).get("next")
+        nxt = with_next({}, f.best, models.get(method)).get("next")
         model = su.model if nxt is None else su.model._replace(next=nxt)
         m = mean_metrics(exact_metrics(
             host_values(decode(f.best)), su.protocol, su.world, model, data.validation.trajectories, seed,
@@ -279,6 +296,22 @@ def choose_method(config: TuneConfig, data: TuneData, fits: dict, counted, say) 
         f"distance travelled): {scores[chosen]['objective']:.4g}"
     )
     return chosen, {"chosen": chosen, "why": why, "validation": scores}
+
+
+def next_models(config: TuneConfig, data: TuneData, say) -> tuple[dict, object]:
+    """The model each method plans with (method -> ``NextObject`` or ``None``; for
+    ``decision`` the counted model it starts from), for the methods ``config.next``
+    fits, and the prediction fit (``tune.predict.Predicted``) if one of them is
+    ``predicted``, else ``None``."""
+    models: dict = {"none": None}
+    if config.next == "none":
+        return models, None
+    models["counted"] = models["decision"] = counted_model(config, data)
+    predicted = None
+    if config.next in ("predicted", "best"):
+        say("fitting the next-object model on the training days' next objects")
+        models["predicted"], predicted = predicted_model(config, data)
+    return models, predicted
 
 
 def tune(
@@ -304,23 +337,26 @@ def tune(
     timing["streams"] = round(time.perf_counter() - t1, 3)
     n_max = data.setup.protocol.static.n_max
     defaults = default_values(float(data.setup.envs[0].resolution))
-    counted = None if config.next == "none" else counted_model(config, data)
+    models, predicted = next_models(config, data, say)
+    timing["next_model"] = round(predicted.fit.seconds, 3) if predicted is not None else 0.0
     if resume is not None:
         say(f"resuming after step {resume.step}")
     if config.next == "best":  # each method fitted, the one best on the validation days kept
         fits = {}
         for method in BEST_OF:
             say(f"tuning with --next {method} ({config.objective}, at most {config.fit.steps} steps)")
-            fits[method] = fit_method(method, config, data, st, counted, progress)
-        chosen, choice = choose_method(config, data, fits, counted, say)
+            fits[method] = fit_method(method, config, data, st, models[method], progress)
+        chosen, choice = choose_method(config, data, fits, models, say)
     else:
         say(f"tuning ({config.objective}, at most {config.fit.steps} steps)")
         chosen, choice = config.next, None
-        fits = {chosen: fit_method(chosen, config, data, st, counted, progress, resume=resume, checkpoint=checkpoint)}
+        fits = {
+            chosen: fit_method(chosen, config, data, st, models[chosen], progress, resume=resume, checkpoint=checkpoint)
+        }
     result = fits[chosen]
     tuned = host_values(decode(result.best))
     timing["fit"] = round(sum(f.seconds for f in fits.values()), 3)
-    tuned_next = with_next({}, result.best, None if chosen == "none" else counted).get("next")
+    tuned_next = with_next({}, result.best, models[chosen]).get("next")
     tuned_model = None if tuned_next is None else data.setup.model._replace(next=tuned_next)
     objs = objectives(
         {"default": defaults, "tuned": tuned if tuned_next is None else {**tuned, "next": tuned_next}}, st.inputs, n_max
@@ -336,13 +372,17 @@ def tune(
         from jaxplace.formats import next_model
 
         how = {"method": chosen, "strength": config.next_strength}
-        if chosen == "decision":
+        if chosen in ("decision", "predicted"):
             how["penalty"] = config.next_penalty
+        if chosen == "predicted":
+            how["prediction_fit"] = predict.record(predicted)
         how["training"] = data.train.description
         model_file = next_model.to_json(tuned_next, data.setup.envs[0], how)
         rec["next_model"] = {**how, "file": report.NEXT_MODEL_FILE}
     if choice is not None:
         rec["next_model_choice"] = choice
+    if predicted is not None:
+        rec["prediction_fit"] = predict.record(predicted)
     return TuneResult(tuned, defaults, result, rec, md, model_file)
 
 
@@ -351,6 +391,8 @@ __all__ = [
     "choose_method",
     "counted_model",
     "fit_method",
+    "next_models",
+    "predicted_model",
     "with_next",
     "TuneData",
     "TuneResult",
