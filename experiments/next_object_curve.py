@@ -14,7 +14,7 @@ days choose. SPEC's jaxplace (SPEC's parameters and ``T``), Predictive and Follo
 the second week are the references. For each method at the largest ``d``: the exact
 Table I on the second week (all approaches, comfort, paired t-tests), and top-1 /
 top-3 of the exact planner's ``bel^1`` over the second week's planner updates
-(``surrogate.exact_prediction``).
+(``surrogate.exact_prediction``), also for the ``params.json`` files of ``--accuracy``.
 
 Writes into ``--out``: ``curve.json`` (every number, the settings, the machine) and
 ``curve.md`` (the tables); and ``--figure``: the transition matrices (SPEC's
@@ -49,6 +49,10 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", required=True, help="output folder (curve.json, curve.md)")
     ap.add_argument("--figure", default=None, help="the transitions figure (PNG)")
+    ap.add_argument(
+        "--accuracy", nargs="*", default=[], metavar="PARAMS",
+        help="params.json files of jaxplace tune (with their next_model) whose top-1 / top-3 on the second week to add",
+    )
     args = ap.parse_args(argv)
 
     import jax
@@ -114,7 +118,10 @@ def main(argv=None) -> int:
                 continue
             say(f"{d} training days: --next {method} ({args.steps} steps)")
             fits[method] = run.fit_method(method, cfg, data_d, st, models[method])
-        chosen, choice = run.choose_method(cfg, data_d, fits, models, say)
+        scored_fits = {m: f for m, f in fits.items() if not (m == "predicted" and same)}
+        chosen, choice = run.choose_method(cfg, data_d, scored_fits, models, say)
+        if same:  # the same setting and model as counted: the same exact scores (and min keeps counted, listed first)
+            choice["validation"]["predicted"] = choice["validation"]["counted"]
         entry = {
             "train_days": d,
             "train": train.description,
@@ -172,6 +179,13 @@ def main(argv=None) -> int:
         summ = report.summary(merged, names)
         tables[method] = {"summary": summ, "markdown": report.table(summ, names, su, seed)}
         acc[method] = accuracy(values, nxt)
+
+    from jaxplace.evaluation import inputs
+
+    for path in args.accuracy:
+        values, f = inputs.params_with_model(path)
+        nxt = None if f is None else inputs.next_model_for(f, su.envs, int(np.asarray(su.world.obj_class).shape[-1]))
+        acc[path] = {**accuracy({**defaults, **values}, nxt), "method": None if f is None else f.header["fit"].get("method")}
 
     record = {
         **provenance.header("experiments/next_object_curve.py", "cpu"),

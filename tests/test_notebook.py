@@ -20,6 +20,7 @@ QUICKSTART = ROOT / "notebooks" / "01_quickstart.ipynb"
 REPRODUCE = ROOT / "notebooks" / "02_reproduce_paper.ipynb"
 TUNING = ROOT / "notebooks" / "03_tuning.ipynb"
 SWEEPS = ROOT / "notebooks" / "04_sweeps.ipynb"
+NEXT_OBJECT = ROOT / "notebooks" / "05_next_object.ipynb"
 
 
 def _kernel_spec(tmp_path: Path) -> tuple[str, Path]:
@@ -68,7 +69,9 @@ def _images(outputs, kinds=("image/png",)) -> list:
 
 
 @pytest.mark.parametrize(
-    "path", [QUICKSTART, REPRODUCE, TUNING, SWEEPS], ids=["quickstart", "reproduce", "tuning", "sweeps"]
+    "path",
+    [QUICKSTART, REPRODUCE, TUNING, SWEEPS, NEXT_OBJECT],
+    ids=["quickstart", "reproduce", "tuning", "sweeps", "next_object"],
 )
 def test_notebook_is_saved_without_outputs(path):
     nb = nbformat.read(path, as_version=4)
@@ -119,3 +122,15 @@ def test_tuning_notebook_executes(tmp_path, monkeypatch):
     assert _images(outputs), "expected the loss curves"
     text = _text(outputs)
     assert "surrogate" in text and "exact" in text and '"eps_d"' in text
+
+
+def test_next_object_notebook_executes(tmp_path, monkeypatch):
+    """The example flat's log: the counted and prediction-fitted models scored on the
+    held-out day, a short decision fit, the transitions figure, the exact closed loop."""
+    outputs = _execute(NEXT_OBJECT, tmp_path, monkeypatch, timeout=300)
+    markdown = _markdown(outputs)
+    assert "log-likelihood per transition" in markdown and "prediction-fitted" in markdown
+    assert "time until assistance" in markdown and "decision-fitted, its parameters" in markdown
+    assert _images(outputs), "expected the transitions figure"
+    text = _text(outputs)
+    assert "prediction fit: best step" in text and "decision fit: best step" in text

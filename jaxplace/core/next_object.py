@@ -174,19 +174,33 @@ class Events(NamedTuple):
     weight: Float[Array, " E"]  # 1 for an event, 0 for padding
 
 
-def transition_events(sequences: Sequence[Sequence[int]], clocks: Sequence[float] | None = None) -> Events:
+def transition_events(
+    sequences: Sequence[Sequence[int]], clocks: Sequence[float] | None = None, size: int | None = None
+) -> Events:
     """The events of sequences of object indices (host numpy; consecutive repeats
     merged, as ``count_model`` counts them): one per consecutive pair, with the object
     before the pair's first (or -1) and the sequence's clock (``clocks``: each
-    sequence's start, s since midnight; ``None``: NaN)."""
+    sequence's start, s since midnight; ``None``: NaN). ``size``: padded to this many
+    events with weight 0 (one shape for several sets: one compiled objective)."""
     rows = []
     for n, seq in enumerate(sequences):
         s = _merge(seq)
         c = float("nan") if clocks is None else float(clocks[n])
         rows += [(s[t], s[t + 1], s[t - 1] if t > 0 else -1, c) for t in range(len(s) - 1)]
+    n = len(rows)
+    if size is not None:
+        if size < n:
+            raise ValueError(f"transition_events: {n} events do not fit size {size}")
+        rows += [(0, 1, -1, float("nan"))] * (size - n)
     a = np.asarray(rows, np.float64).reshape(-1, 4)
     i32 = lambda x: jnp.asarray(x, jnp.int32)  # noqa: E731
-    return Events(i32(a[:, 0]), i32(a[:, 1]), i32(a[:, 2]), jnp.asarray(a[:, 3], jnp.float32), jnp.ones(len(a), jnp.float32))
+    weight = jnp.asarray(np.arange(len(a)) < n, jnp.float32)
+    return Events(i32(a[:, 0]), i32(a[:, 1]), i32(a[:, 2]), jnp.asarray(a[:, 3], jnp.float32), weight)
+
+
+def event_count(sequences: Sequence[Sequence[int]]) -> int:
+    """How many events ``transition_events`` makes of ``sequences``."""
+    return sum(max(len(_merge(s)) - 1, 0) for s in sequences)
 
 
 def event_log_prob(
@@ -330,6 +344,7 @@ __all__ = [
     "NextObject",
     "clock_bin",
     "count_model",
+    "event_count",
     "event_log_prob",
     "first_order",
     "first_row",

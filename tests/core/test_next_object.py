@@ -163,6 +163,9 @@ def test_log_likelihood_and_its_gradient_equal_a_float64_reference_and_central_d
 
     value, g = jax.jit(jax.value_and_grad(ll))({f: jnp.asarray(x, jnp.float32) for f, x in m.items()})
     assert float(value) == pytest.approx(_ll_reference(m, t0, ev), rel=1e-5)
+    padded = no.transition_events(seqs, clocks=[3600.0, 50000.0, 7200.0, float("nan")], size=20)
+    nxt = no.NextObject(*(jnp.asarray(m[f], jnp.float32) for f in ("residual", "second", "clock")))
+    assert float(jax.jit(no.log_likelihood)(nxt, i, cls, valid, padded)) == pytest.approx(float(value), rel=1e-6)
     h = 1e-5
     for field, idx in [("residual", (0, 1)), ("residual", (3, 2)), ("residual", (3, 3)), ("second", (0, 1, 3)),
                        ("second", (1, 3, 0)), ("clock", (0, 3, 0)), ("clock", (1, 1, 3))]:  # fmt: skip

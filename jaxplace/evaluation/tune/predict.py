@@ -22,7 +22,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxplace.core.next_object import Events, NextObject, log_likelihood, transition_events
+from jaxplace.core.next_object import Events, NextObject, event_count, log_likelihood, transition_events
 from jaxplace.evaluation.tune.fit import Fit, FitSettings, fit
 
 #: The fit's settings: the log-likelihood of a few hundred transitions costs
@@ -71,7 +71,8 @@ def fit_predicted(
     cls = jnp.asarray(obj_class, jnp.int32)
     valid = jnp.ones(cls.shape, bool)
     c_train, c_val = clocks if clocks is not None else (None, None)
-    ev = {"train": transition_events(train, c_train), "validation": transition_events(validation, c_val)}
+    size = max(event_count(train), event_count(validation), 1)  # one shape: one compiled objective
+    ev = {"train": transition_events(train, c_train, size), "validation": transition_events(validation, c_val, size)}
     anchor = {k: getattr(counted, k) for k in TERMS if getattr(counted, k) is not None}
 
     def model(z: dict) -> NextObject:
@@ -90,7 +91,7 @@ def fit_predicted(
     scores = {
         name: {"counted": float(ll(anchor, ev[name])), "fitted": float(ll(f.best, ev[name]))} for name in ev
     }
-    counts = {name: int(ev[name].last.shape[0]) for name in ev}
+    counts = {name: int(np.asarray(ev[name].weight).sum()) for name in ev}
     return Predicted(model(f.best), f, scores, counts)
 
 
