@@ -188,7 +188,7 @@ def main(argv=None) -> int:
         acc[path] = {**accuracy({**defaults, **values}, nxt), "method": None if f is None else f.header["fit"].get("method")}
 
     record = {
-        **provenance.header("experiments/next_object_curve.py", "cpu"),
+        **provenance.header("experiments/next_object_curve.py"),
         "machine": mach,
         "settings": {"days": days, "steps": args.steps, "seed": seed, "travel_weight": lam, "next_strength": config.next_strength,
                      "next_penalty": config.next_penalty, "fit": config.fit._asdict(), "prediction_fit": predict.PREDICT_FIT._asdict()},
