@@ -22,6 +22,10 @@ and checks every result with the exact closed loop (``exact_metrics``).
   exact Table I; for the real home (``--trajectories real``, the MIT activity data) subject 1's
   first week, split by day into training and validation, and its second week for
   the exact Table I.
+* **Next-object model** (``tune --next``): counted, prediction-fitted
+  (``predict``: by gradient on the log-likelihood of the training split's next
+  objects), decision-fitted (its residual jointly with the parameters), or the best
+  of them on the validation data.
 * **Baseline** (``random_values``): the box random search draws from, at equal cost
   (``experiments/tune_compare.py``).
 """
