@@ -145,6 +145,30 @@ def write_envs(folder: Path) -> Path:
     return folder
 
 
+def disk_full_at(monkeypatch, k: int, *, torn: bool = False) -> list:
+    """Make the ``k``-th output write from now on (``formats.files._write_all``, every
+    output's one write) fail as a full disk does; with ``torn``, after half of its data
+    went in (what a full disk does to a write that does not fit). Returns the numbers
+    of the writes attempted."""
+    import errno
+    import os
+
+    from jaxplace.formats import files
+
+    real, calls = files._write_all, []
+
+    def write_all(f, data):
+        calls.append(len(calls) + 1)
+        if len(calls) == k:
+            if torn:
+                f.write(data[: len(data) // 2])
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        real(f, data)
+
+    monkeypatch.setattr(files, "_write_all", write_all)
+    return calls
+
+
 def read_csv(path: Path) -> list[dict]:
     with open(path, newline="") as f:
         return list(csv.DictReader(f))

@@ -11,6 +11,8 @@ Outputs:
   whose folder cannot be written, so a long run never fails at its very end.
 * ``write_file``: one file through a temporary file in the same folder and
   ``os.replace``: the old file or the new one, never a part.
+* ``append_file``: a record added to the end of a file whole or not at all: a
+  failed write (a full disk) is cut off again, so no torn record is left.
 * ``write_folder``: a set of files committed as one: written into a fresh temporary
   folder beside the target, which is then swapped with the target in one atomic
   ``renameat2(RENAME_EXCHANGE)`` (Linux); the old set is then deleted. A kill at any
@@ -234,6 +236,38 @@ def write_file(path, data: str | bytes, *, parents: bool = False) -> None:
         raise
 
 
+def append_file(path, data: str | bytes) -> None:
+    """Add ``data`` (UTF-8 if text) to the end of the regular file ``path``, synced, whole
+    or not at all: on a failure (a full disk, after part of it went in) the file is cut
+    back to its size before, so a reader never finds a torn record (a sweep's rows)."""
+    data = data.encode("utf-8") if isinstance(data, str) else data
+    try:
+        fd = os.open(path, os.O_WRONLY | os.O_APPEND)
+    except OSError as e:
+        raise _error(path, f"cannot write: {e.strerror}") from None
+    size = os.fstat(fd).st_size
+    try:
+        with os.fdopen(fd, "ab") as f:
+            _write_all(f, data)
+    except OSError as e:  # closing flushed what the failed write left in the buffer: cut it off
+        try:
+            os.truncate(path, size)
+        except OSError:
+            pass
+        raise _error(path, f"cannot write: {e.strerror}") from None
+
+
+def truncate_file(path, size: int) -> None:
+    """Cut the file ``path`` to ``size`` bytes, synced (a torn end dropped)."""
+    try:
+        with open(path, "r+b") as f:
+            f.truncate(size)
+            f.flush()
+            os.fsync(f.fileno())
+    except OSError as e:
+        raise _error(path, f"cannot write: {e.strerror}") from None
+
+
 def save_figure(fig, path, dpi: int = 150) -> None:
     """A matplotlib figure as PNG, written atomically (``write_file``; missing
     folders are created)."""
@@ -438,6 +472,7 @@ def output_lock(out):
 __all__ = [
     "DEFAULT_MAX_BYTES",
     "UTF8_BOM",
+    "append_file",
     "check_output_dir",
     "check_output_file",
     "decode_text",
@@ -447,6 +482,7 @@ __all__ = [
     "read_text",
     "recover_folder",
     "save_figure",
+    "truncate_file",
     "write_file",
     "write_folder",
 ]

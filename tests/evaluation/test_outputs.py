@@ -26,7 +26,7 @@ import pytest
 from jaxplace.cli import main
 from jaxplace.evaluation.report import OUTPUT_FILES
 from jaxplace.formats.files import KILL_AT_ENV, NO_EXCHANGE_ENV, recover_folder, write_folder
-from tests.fixtures import ROOT, WAYPOINTS, corridor_env
+from tests.fixtures import ROOT, WAYPOINTS, corridor_env, disk_full_at
 
 OLD = {name: f"old {name}\n" for name in OUTPUT_FILES}
 
@@ -208,25 +208,6 @@ def test_inputs_are_regular_files_only(tmp_path, capsys):
         assert len(err.splitlines()) == 1 and ("not a regular file" in err or "folder" in err)
 
 
-def _disk_full_at(monkeypatch, k: int) -> list:
-    """Make the ``k``-th file written from now on (``files._write_all``, every output's
-    one write) fail as a full disk does. Returns the list of write numbers attempted."""
-    import errno
-
-    from jaxplace.formats import files
-
-    real, calls = files._write_all, []
-
-    def write_all(f, data):
-        calls.append(len(calls) + 1)
-        if len(calls) == k:
-            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
-        real(f, data)
-
-    monkeypatch.setattr(files, "_write_all", write_all)
-    return calls
-
-
 def test_a_full_disk_at_each_output_step_leaves_the_old_outputs(tmp_path, capsys, monkeypatch):
     """``evaluate`` (simulation and tables stubbed: what is tested is the writing) with
     the disk full at its 1st, 2nd, ... file: each time one line naming ``--out``, the
@@ -244,7 +225,7 @@ def test_a_full_disk_at_each_output_step_leaves_the_old_outputs(tmp_path, capsys
     argv = ["evaluate", "--envs", str(envs), "--trajectories", "2", "--quiet", "--out", str(out)]
     for k in range(1, len(OUTPUT_FILES) + 1):
         with monkeypatch.context() as m:
-            calls = _disk_full_at(m, k)
+            calls = disk_full_at(m, k)
             assert main(argv) == 2
         err = capsys.readouterr().err.strip()
         assert len(err.splitlines()) == 1 and "No space left on device" in err and "--out" in err, err
@@ -252,7 +233,7 @@ def test_a_full_disk_at_each_output_step_leaves_the_old_outputs(tmp_path, capsys
         assert _snapshot(out) == OLD and _temporaries(out) == [], k
         assert not Path(f"{out}.lock").exists()
     with monkeypatch.context() as m:
-        calls = _disk_full_at(m, len(OUTPUT_FILES) + 1)
+        calls = disk_full_at(m, len(OUTPUT_FILES) + 1)
         assert main(argv) == 0, capsys.readouterr().err
     assert len(calls) == len(OUTPUT_FILES) and assert_old_or_new(out) == "new"
 
@@ -268,8 +249,84 @@ def test_a_full_disk_while_writing_a_file_leaves_the_old_one(tmp_path, capsys, m
     out = tmp_path / "traj.json"
     out.write_text("old\n")
     with monkeypatch.context() as m:
-        _disk_full_at(m, 1)
+        disk_full_at(m, 1)
         assert main(["convert-log", str(log), "--env", str(env), "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "No space left on device" in err, err
     assert out.read_text() == "old\n" and sorted(p.name for p in tmp_path.iterdir()) == ["env.json", "log.csv", "traj.json"]
+
+
+# --------------------------------------------------------------------------- a sweep's resumable rows
+
+SWEEP = "grid:\n  robot_speed: [0.5, 1.0, 1.5]\ntrajectories: 2\nseed: 0\nenvs: envs\napproaches: [static, jaxplace]\n"
+
+
+def _stub_sweep(monkeypatch) -> None:
+    """``jaxplace sweep`` with the simulation stubbed (what is tested is the writing):
+    combination ``j``'s metrics are all ``j + 1``, so every row is known; the figures
+    are files of a few bytes written as the real ones are (``files.write_file``)."""
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from jaxplace.cli import sweep as sweep_cli
+    from jaxplace.evaluation import pipeline
+    from jaxplace.evaluation.sweep import run as sweep_run
+    from jaxplace.formats.files import write_file
+    from jaxplace.sim.metrics import METRICS
+
+    def run_group(protocols, world, trajectories, approaches, model, *, skip=None, **_):
+        for j in range(len(protocols)):
+            if skip is None or not skip(j):
+                yield [j], {m: np.full((1, 2, len(approaches)), j + 1.0) for m in METRICS}
+
+    def figures(table, out):
+        paths = [Path(out) / f"{m}.png" for m in METRICS]
+        for p in paths:
+            write_file(p, b"png")
+        return paths
+
+    monkeypatch.setattr(pipeline, "setup", lambda *a, **k: SimpleNamespace(world=None, trajectories=None, model=None))
+    monkeypatch.setattr(sweep_run, "run_group", run_group)
+    monkeypatch.setattr(sweep_cli, "_figures", figures)
+
+
+def test_a_full_disk_at_each_step_of_a_sweep_leaves_whole_rows_and_resumes(tmp_path, capsys, monkeypatch):
+    """A sweep writes ``sweep.json``, the header of ``results.csv``, one append per
+    combination, ``results.json`` and the figures. The disk full at each of these in
+    turn, after half of the write went in: one line naming ``--out``, every row in
+    ``results.csv`` whole (a prefix of whole combinations of the uninterrupted run's),
+    no temporary, no lock; the same command then resumes to the uninterrupted rows."""
+    from jaxplace.evaluation.sweep import output_names
+    from jaxplace.sim.metrics import METRICS
+
+    _stub_sweep(monkeypatch)
+    _envs_dir(tmp_path)
+    config = tmp_path / "sweep.yaml"
+    config.write_text(SWEEP)
+    full = tmp_path / "full"
+    assert main(["sweep", str(config), "--out", str(full), "--quiet"]) == 0, capsys.readouterr().err
+    rows = (full / "results.csv").read_bytes()
+    combos, approaches = 3, 2
+    steps = 2 + combos + 1 + len(METRICS)
+    for k in range(1, steps + 1):
+        out = tmp_path / f"out{k}"
+        argv = ["sweep", str(config), "--out", str(out), "--quiet"]
+        with monkeypatch.context() as m:
+            calls = disk_full_at(m, k, torn=True)
+            assert main(argv) == 2, k
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and "No space left on device" in err and "'--out'" in err, (k, err)
+        assert calls == list(range(1, k + 1)), k
+        names = sorted(os.listdir(out)) if out.exists() else []
+        assert set(names) <= set(output_names()) and not Path(f"{out}.lock").exists(), (k, names)
+        assert ("sweep.json" in names) == (k > 1), k
+        if "results.csv" in names:
+            part = (out / "results.csv").read_bytes()
+            whole = min(max(k - 3, 0), combos)  # the combinations appended before the failing write
+            assert part == b"".join(line + b"\n" for line in rows.split(b"\n")[: 1 + whole * approaches]), k
+        else:
+            assert k <= 2, k
+        assert main(argv) == 0, capsys.readouterr().err  # the same command resumes
+        assert (out / "results.csv").read_bytes() == rows, k
+        assert sorted(os.listdir(out)) == sorted(os.listdir(full)), k

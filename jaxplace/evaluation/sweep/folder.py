@@ -13,7 +13,7 @@ from jaxplace.base.errors import InputError
 from jaxplace.evaluation.sweep.config import RESULTS_CSV, RESULTS_JSON, STATE_FILE, Config, combinations
 from jaxplace.evaluation.sweep.report import csv_header, csv_text, format_value
 from jaxplace.formats import jsonio
-from jaxplace.formats.files import check_output_dir, write_file
+from jaxplace.formats.files import append_file, check_output_dir, truncate_file, write_file
 from jaxplace.formats.tables import csv_rows
 from jaxplace.sim.metrics import METRICS
 
@@ -113,10 +113,9 @@ def _finished(cfg: Config, path: Path, out) -> tuple[frozenset, int]:
 
 
 def append(path: Path, text: str) -> None:
-    with open(path, "a", encoding="utf-8", newline="") as f:
-        f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
+    """A combination's rows added to ``results.csv`` whole or not at all
+    (``files.append_file``): a failed write leaves no torn row behind."""
+    append_file(path, text)
 
 
 def start(cfg: Config, out, resume: Resume) -> Path:
@@ -136,10 +135,7 @@ def start(cfg: Config, out, resume: Resume) -> Path:
     if resume.keep is None:
         write_file(csv_path, csv_text([csv_header(cfg.keys)]))
     elif resume.keep != csv_path.stat().st_size:
-        with open(csv_path, "r+b") as f:
-            f.truncate(resume.keep)
-            f.flush()
-            os.fsync(f.fileno())
+        truncate_file(csv_path, resume.keep)
     return csv_path
 
 
