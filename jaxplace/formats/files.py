@@ -75,8 +75,10 @@ def read_bytes(path, *, max_bytes: int = DEFAULT_MAX_BYTES, field: str | None = 
     if st.st_size > max_bytes:
         raise InputError(f"cannot read: larger than {max_bytes // (1024 * 1024)} MiB", file=name, field=field)
     try:
-        with open(path, "rb") as f:
-            data = f.read(max_bytes + 1)
+        with open(path, "rb") as f:  # a buffer of the file's size, not of the limit
+            data = f.read(min(st.st_size, max_bytes) + 1)
+            if len(data) > st.st_size:  # it grew since: read on, up to the limit
+                data += f.read(max_bytes + 1 - len(data))
     except OSError as e:
         raise InputError(f"cannot read: {e.strerror}", file=name, field=field) from None
     if len(data) > max_bytes:

@@ -1,13 +1,19 @@
-"""How much memory the machine has left, to size work before it starts.
+"""How much memory the machine has left, and the two refusals of work sized before
+it starts.
 
-Commands estimate the memory a piece of work takes before allocating it and chunk
-it or refuse it with an ``InputError`` (``jaxplace plan`` on a map too large,
-``jaxplace evaluate --trajectories 1000000000``) instead of being killed half way.
+Commands estimate what a request costs before allocating it and chunk it or refuse
+it with an ``InputError`` (``jaxplace plan`` on a map too large, ``jaxplace evaluate
+--trajectories 1000000000``) instead of being killed half way. ``check_count``
+refuses a count of work (rows, pixels, objects, messages) above its limit, naming
+the figure, the limit and the flag that raises it; ``check_memory`` refuses work
+whose estimated memory exceeds half of what is available, naming both figures.
 """
 
 from __future__ import annotations
 
 import os
+
+from jaxplace.base.errors import InputError
 
 
 def available_bytes() -> int | None:
@@ -49,4 +55,23 @@ def gib(n: float) -> str:
     return f"{n / 1024**2:.0f} MiB"
 
 
-__all__ = ["available_bytes", "device_free_bytes", "gib"]
+def check_count(figure: int, limit: int, unit: str, flag: str, *, file: str | None = None) -> None:
+    """Refuse ``figure`` units of work above ``limit``: ``InputError`` naming the
+    figure, the limit and ``flag``, the option that raises the limit."""
+    if figure > limit:
+        raise InputError(f"{figure:,} {unit}, more than the limit of {limit:,} (raise it with {flag})", file=file, field=flag)
+
+
+def check_memory(need: int, what: str, hint: str, *, file: str | None = None, field: str | None = None) -> None:
+    """Refuse work whose memory estimate ``need`` (bytes) exceeds half of what is
+    available (``available_bytes``): ``InputError`` naming both and what to do (``hint``)."""
+    free = available_bytes()
+    if free is not None and need > free // 2:
+        raise InputError(
+            f"{what} needs about {gib(need)} of memory, more than half of the {gib(free)} available; {hint}",
+            file=file,
+            field=field,
+        )
+
+
+__all__ = ["available_bytes", "check_count", "check_memory", "device_free_bytes", "gib"]
