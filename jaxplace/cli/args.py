@@ -104,6 +104,33 @@ def trajectories(text: str):
 # --------------------------------------------------------------------------- shared flags
 
 
+def add_max_pixels(p: argparse.ArgumentParser, what: str) -> None:
+    """``--max-pixels``: the largest image a converter decodes (checked from its header)."""
+    from jaxplace.formats.floorplan import MAX_IMAGE_PIXELS
+
+    p.add_argument(
+        "--max-pixels",
+        type=positive_int,
+        default=MAX_IMAGE_PIXELS,
+        metavar="N",
+        help=f"refuse {what} if it has more than N pixels, read from its header before it is decoded "
+        f"(default {MAX_IMAGE_PIXELS:,})",
+    )
+
+
+def add_max_objects(p: argparse.ArgumentParser, what: str) -> None:
+    """``--max-objects``: the most objects a converter reads."""
+    from jaxplace.formats.floorplan import DEFAULT_MAX_OBJECTS
+
+    p.add_argument(
+        "--max-objects",
+        type=positive_int,
+        default=DEFAULT_MAX_OBJECTS,
+        metavar="N",
+        help=f"refuse more than N {what} before placing any (default {DEFAULT_MAX_OBJECTS:,})",
+    )
+
+
 def add_train(p: argparse.ArgumentParser, default: str) -> None:
     """``--train``: the sequences ``I`` and the Q-learning baseline learn from."""
     p.add_argument(

@@ -10,6 +10,9 @@ the trajectories that begin before ``TIME`` go to ``OUT``'s stem plus ``.train``
 the others to its stem plus ``.test`` (``--out home.json`` writes
 ``home.train.json`` and ``home.test.json``).
 
+A log of more lines than ``--max-rows`` (default 1,000,000), or too large for the
+memory, is refused before it is parsed.
+
 Bad input (a log with an unparseable time, an end before its start, an object the
 environment does not have, an unknown column) prints one line naming the file, the
 line and the field, exits with status 2 and writes nothing.
@@ -19,11 +22,11 @@ from __future__ import annotations
 
 import sys
 
-from jaxplace.cli.args import non_negative
+from jaxplace.cli.args import non_negative, positive_int
 
 
 def add_parser(subparsers):
-    from jaxplace.formats.activity_log import DEFAULT_GAP_MIN
+    from jaxplace.formats.activity_log import DEFAULT_GAP_MIN, MAX_ROWS
 
     p = subparsers.add_parser(
         "convert-log",
@@ -53,6 +56,13 @@ def add_parser(subparsers):
         "OUT's stem + '.train', the others to OUT's stem + '.test' (--out home.json writes home.train.json and "
         "home.test.json); nothing is written to OUT itself",
     )
+    p.add_argument(
+        "--max-rows",
+        type=positive_int,
+        default=MAX_ROWS,
+        metavar="N",
+        help=f"refuse a log of more than N lines before reading it (default {MAX_ROWS:,})",
+    )
     p.add_argument("--quiet", action="store_true", help="no summary on stderr")
     p.set_defaults(func=run)
     return p
@@ -81,7 +91,7 @@ def run(args) -> int:
     if len(loaded) != 1:
         raise InputError(f"give one environment, got {len(loaded)}", field="--env")
     env = loaded[0][0]
-    uses, kind, origin = activity_log.load_log(args.log, env)
+    uses, kind, origin = activity_log.load_log(args.log, env, args.max_rows)
     conv = activity_log.convert(uses, kind, origin, args.gap_min)
     if not conv.trajectories:
         raise InputError(

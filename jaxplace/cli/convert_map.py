@@ -17,6 +17,11 @@ folder ``DIR`` holding ``map.yaml``, ``map.pgm`` and ``objects.yaml``, as Nav2's
 ``map_saver`` writes a trinary map; ``--resolution`` there is the image's metres per
 pixel (each cell written as k x k pixels).
 
+Work sized first: the objects of ``--objects`` (``--max-objects``, default 1,000), the
+image's pixels from its header (``--max-pixels``, default 64 M; 16,384 a side), its
+grid (4,096 cells a side) and the memory of reading it are checked before it is
+decoded.
+
 Bad input: one line on stderr, exit status 2, nothing written (``--out`` is checked
 before anything is read; the folder is committed as one set).
 """
@@ -28,6 +33,7 @@ import sys
 from pathlib import Path
 
 from jaxplace.cli import PROG
+from jaxplace.cli import args as cli_args
 from jaxplace.cli.args import number
 
 MAP_SUFFIXES = (".yaml", ".yml")
@@ -73,6 +79,8 @@ def add_parser(subparsers):
         "--name",
         help="the environment's name (default: the objects file's name, else the map file's stem; map to environment only)",
     )
+    cli_args.add_max_pixels(p, "the map's image")
+    cli_args.add_max_objects(p, "objects of --objects")
     p.add_argument("--quiet", action="store_true", help="no report on stderr")
     p.set_defaults(func=run)
     return p
@@ -97,7 +105,8 @@ def _from_map(args) -> int:
 
     check_output_file(args.out)
     max_snap = DEFAULT_MAX_SNAP if args.max_snap is None else args.max_snap
-    conv = nav2.convert(args.input, args.objects, resolution=args.resolution, max_snap=max_snap, name=args.name)
+    conv = nav2.convert(args.input, args.objects, resolution=args.resolution, max_snap=max_snap, name=args.name,
+                        max_pixels=args.max_pixels, max_objects=args.max_objects)  # fmt: skip
     obj = nav2.environment_json(conv)
     parse_environment(json.loads(json.dumps(obj)), Where(file=args.out))  # what is written loads back
     write_file(args.out, json.dumps(obj, indent=1) + "\n")

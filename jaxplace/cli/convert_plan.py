@@ -23,6 +23,10 @@ rooms that no doorway joins to the home are reported on stderr and in the file
 (``sealed_rooms``), never dropped without a word. ``--overlay`` writes the figure to
 check the conversion by eye.
 
+Work sized first: the sensor tables' lines (``--max-objects``, default 1,000), the
+image's pixels from its header (``--max-pixels``, default 64 M), its grid (4,096
+cells a side) and the memory of converting it are checked before anything is decoded.
+
 Bad input: one line on stderr, exit status 2, nothing written (``--out`` and
 ``--overlay`` are checked before anything is read).
 """
@@ -34,6 +38,7 @@ import sys
 from pathlib import Path
 
 from jaxplace.cli import PROG
+from jaxplace.cli import args as cli_args
 from jaxplace.cli.args import number as _number
 
 
@@ -79,6 +84,8 @@ def add_parser(subparsers):
     )
     p.add_argument("--doorways", metavar="CSV", help="x0,y0,x1,y1 pixel rectangles that are never wall")
     p.add_argument("--extra-walls", metavar="CSV", help="x0,y0,x1,y1 pixel segments drawn in as walls")
+    cli_args.add_max_pixels(p, "the plan image")
+    cli_args.add_max_objects(p, "sensor rows (lines after the header of --sensors and --classes)")
     p.add_argument("--quiet", action="store_true", help="no report on stderr")
     p.set_defaults(func=run)
     return p
@@ -110,6 +117,8 @@ def run(args) -> int:
         min_wall_thickness_px=args.min_wall_thickness,
         doorways_px=doorways,
         extra_walls_px=extra,
+        max_pixels=args.max_pixels,
+        max_objects=args.max_objects,
     )
     refusal = too_far(conv, args.max_snap)
     if refusal:
@@ -121,7 +130,7 @@ def run(args) -> int:
 
         from jaxplace.plots.floorplan import overlay_figure
 
-        fig = overlay_figure(floorplan.read_image(args.image), conv)
+        fig = overlay_figure(floorplan.read_image(args.image, args.max_pixels), conv)
         save_figure(fig, args.overlay)
         plt.close(fig)
     write_file(args.out, json.dumps(obj, indent=1) + "\n")

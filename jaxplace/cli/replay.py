@@ -22,6 +22,11 @@ the bag's one ``String`` topic, else ``dwell``. Settings: ``--set KEY=VALUE`` fo
 the online planner's (base.settings group ``online``) and the dwell rule's
 (``event_radius``, ``event_dwell``); ``--params FILE`` for the planner's.
 
+Work sized first: the chosen topics' messages, counted from the bag's metadata
+(``--max-messages``, default 1,000,000), and the memory of the messages, the
+updates, the planner's fields and the animation's frames are checked before any
+message is read.
+
 Bad input (no such bag, not a bag, an unknown storage, a missing topic, a topic of
 a type it cannot read, a message in a frame other than ``map`` without
 ``--transform``, an event naming no object of the environment) prints one line and
@@ -43,6 +48,12 @@ DEFAULT_OUT = "replay"
 STORAGES = ("sqlite3", "mcap")
 #: Most frames of replay.gif by default (``plots.replay.MAX_FRAMES``).
 MAX_FRAMES = 300
+#: Most messages read from a bag by default (``--max-messages``): a day of tracks at
+#: 10 Hz, about 12 minutes of updates at 0.7 ms each (BENCHMARKS.md, section 9).
+MAX_MESSAGES = 1_000_000
+#: Bytes of one animation frame (``plots.replay.FRAME_BYTES``: matplotlib is imported
+#: only when the animation is drawn).
+FRAME_BYTES = 2 * 720 * 336
 #: The files a replay writes (the goal bag's, the CSV, the report, the animation).
 OUTPUT_FILES = ("updates.csv", "report.json", "replay.gif")
 
@@ -126,6 +137,14 @@ def add_parser(subparsers):
         metavar="N",
         help=f"most frames of replay.gif (default {MAX_FRAMES}; the updates are subsampled evenly)",
     )
+    p.add_argument(
+        "--max-messages",
+        type=cli_args.positive_int,
+        default=MAX_MESSAGES,
+        metavar="N",
+        help="refuse a bag whose chosen topics hold more than N messages (counted from its metadata before any "
+        f"is read; default {MAX_MESSAGES:,})",
+    )
     cli_args.add_quiet(p)
     p.set_defaults(func=run)
     return p
@@ -153,6 +172,28 @@ def _environment(spec: str):
     if len(loaded) != 1:
         raise InputError(f"give one environment, got {len(loaded)}", field="--env")
     return loaded[0]
+
+
+def _sizer(args, env):
+    """``read_bag``'s ``before_reading``: refuse more messages than ``--max-messages``,
+    or a replay whose messages, updates, fields and frames would not fit half the
+    available memory, before any message is read."""
+    from jaxplace.evaluation.planning import PREPARE_FACTOR, field_bytes
+    from jaxplace.formats.memory import check_count, check_memory
+    from jaxplace.robot.bag import BYTES_PER_MESSAGE
+    from jaxplace.robot.replay import update_bytes
+
+    def check(counts: dict[str, int]) -> None:
+        n, tracks = sum(counts.values()), counts.get("tracks", 0)
+        check_count(n, args.max_messages, "messages", "--max-messages", file=args.bag)
+        h, w = env.shape
+        frames = 0 if args.no_animation else min(tracks, args.max_frames)
+        need = (n * BYTES_PER_MESSAGE + tracks * update_bytes(env.shape) + frames * FRAME_BYTES
+                + PREPARE_FACTOR * field_bytes(h, w, max(env.num_objects, 1)))  # fmt: skip
+        check_memory(need, f"replaying {n:,} messages on a map of {h} x {w} cells",
+                     "replay a part of the bag, or a coarser map", file=args.bag, field="--max-messages")  # fmt: skip
+
+    return check
 
 
 def _person(spec: str | None, rec) -> int | None:
@@ -196,6 +237,7 @@ def run(args) -> int:
         robot="" if args.robot == "none" else args.robot,
         transform=args.transform,
         object_names=env.obj_name or (),
+        before_reading=_sizer(args, env),
     )
     recording = rec.recording
     if "events" in rec.topics:

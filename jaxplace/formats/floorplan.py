@@ -54,6 +54,7 @@ from jaxplace.base.errors import InputError
 from jaxplace.core.interaction import CLASS_INDEX, CLASSES
 from jaxplace.formats.environment import MAX_SIDE, Environment
 from jaxplace.formats.files import read_bytes
+from jaxplace.formats.memory import check_count, check_memory
 from jaxplace.formats.tables import read_rows
 
 
@@ -107,12 +108,14 @@ def _need(row: dict, key: str, lineno: int, path: Path) -> str:
     return row[key]
 
 
-def read_sensor_table(sensors_px_csv, class_map_csv) -> list[Sensor]:
+def read_sensor_table(sensors_px_csv, class_map_csv, max_objects: int | None = None) -> list[Sensor]:
     """Join the pixel table and the class map on ``sensor_id`` (both must list the
-    same sensors; a class must be one of the 17 or empty)."""
+    same sensors; a class must be one of the 17 or empty). ``max_objects``: refuse
+    tables of more lines after the header before parsing them (``--max-objects``)."""
     px_path, map_path = Path(sensors_px_csv), Path(class_map_csv)
+    px_rows = read_rows(px_path, max_objects, "sensor rows", "--max-objects")
     classes = {}
-    for lineno, row in read_rows(map_path):
+    for lineno, row in read_rows(map_path, max_objects, "sensor rows", "--max-objects"):
         sid = _need(row, "sensor_id", lineno, map_path)
         cls = row.get("class", "")
         if cls and cls not in CLASS_INDEX:
@@ -121,7 +124,7 @@ def read_sensor_table(sensors_px_csv, class_map_csv) -> list[Sensor]:
             raise InputError(f"line {lineno}: sensor {sid} listed twice", file=str(map_path))
         classes[sid] = (row.get("room", ""), row.get("object", ""), cls, row.get("reason", ""))
     out, seen = [], set()
-    for lineno, row in read_rows(px_path):
+    for lineno, row in px_rows:
         sid = _need(row, "sensor_id", lineno, px_path)
         try:
             x, y = float(_need(row, "x", lineno, px_path)), float(_need(row, "y", lineno, px_path))
@@ -142,31 +145,58 @@ def read_sensor_table(sensors_px_csv, class_map_csv) -> list[Sensor]:
 # --------------------------------------------------------------------------- image -> grid
 
 
-#: Largest plan image read (pixels).
+#: Largest image read by default (pixels; ``--max-pixels``).
 MAX_IMAGE_PIXELS = 64 * 1024 * 1024
+#: Most objects (sensor rows, objects of a robot map's objects file) a converter reads
+#: by default (``--max-objects``): the planner keeps three fields per object.
+DEFAULT_MAX_OBJECTS = 1000
+#: Peak memory of converting a plan, per pixel of its image (bytes): 96 measured
+#: (``experiments/converter_memory.py``), rounded up.
+BYTES_PER_PIXEL = 128
 
 
-def read_image(path) -> np.ndarray:
-    """RGB pixels, uint8 [H, W, 3] (alpha composited on white). Only a regular file
-    (``files.read_bytes``) of at most ``MAX_IMAGE_PIXELS`` pixels is decoded."""
+def open_lazily(data: bytes):
+    """A PIL image of ``data`` with only its header read: its size known, nothing
+    decoded. PIL's own decompression-bomb refusal is off while it opens: every caller
+    checks the size against its own limits (``--max-pixels``, the memory) first."""
     from PIL import Image
 
-    data = read_bytes(path, max_bytes=256 * 1024 * 1024)
+    limit = Image.MAX_IMAGE_PIXELS
+    Image.MAX_IMAGE_PIXELS = None
     try:
-        im = Image.open(io.BytesIO(data))
+        return Image.open(io.BytesIO(data))
+    finally:
+        Image.MAX_IMAGE_PIXELS = limit
+
+
+def open_image(path, max_pixels: int = MAX_IMAGE_PIXELS):
+    """The plan image with only its header read (``open_lazily``): a regular file
+    (``files.read_bytes``) of at most ``max_pixels`` pixels (``--max-pixels``)."""
+    data = read_bytes(path)
+    try:
+        im = open_lazily(data)
         w, h = im.size
-        if w * h > MAX_IMAGE_PIXELS:
-            raise InputError(
-                f"the plan image has {w} x {h} pixels; at most {MAX_IMAGE_PIXELS} are read", file=str(path)
-            )
+    except Exception as e:  # PIL raises many kinds (OSError, SyntaxError, ...)
+        raise InputError(f"cannot read the plan image ({type(e).__name__})", file=str(path)) from None
+    check_count(w * h, max_pixels, f"pixels ({w} x {h}) in the plan image", "--max-pixels", file=str(path))
+    return im
+
+
+def decode_image(im, path) -> np.ndarray:
+    """RGB pixels of an opened image, uint8 [H, W, 3] (alpha composited on white)."""
+    try:
         im.load()
-    except InputError:
-        raise
+        rgba = np.asarray(im.convert("RGBA"), dtype=np.float64)
     except Exception as e:  # PIL raises many kinds (OSError, SyntaxError, DecompressionBombError, ...)
         raise InputError(f"cannot read the plan image ({type(e).__name__})", file=str(path)) from None
-    rgba = np.asarray(im.convert("RGBA"), dtype=np.float64)
     a = rgba[..., 3:] / 255.0
     return np.round(rgba[..., :3] * a + 255.0 * (1.0 - a)).astype(np.uint8)
+
+
+def read_image(path, max_pixels: int = MAX_IMAGE_PIXELS) -> np.ndarray:
+    """RGB pixels, uint8 [H, W, 3] (alpha composited on white): ``open_image``, its
+    size checked from the header, then decoded."""
+    return decode_image(open_image(path, max_pixels), path)
 
 
 def disk(diameter: int) -> np.ndarray:
@@ -278,14 +308,28 @@ def sealed_rooms(
     return tuple(rooms), mask
 
 
-def nearest_free(free: np.ndarray, points_cells: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+#: Most bytes of point-to-cell distances ``nearest_free`` holds at once.
+NEAREST_CHUNK_BYTES = 64 * 1024 * 1024
+
+
+def nearest_free(
+    free: np.ndarray, points_cells: np.ndarray, chunk_bytes: int = NEAREST_CHUNK_BYTES
+) -> tuple[np.ndarray, np.ndarray]:
     """For points ``[K, 2]`` (row, col in cell units, continuous), the nearest free cell
-    by distance to cell centres: cells int32 [K, 2] and distances float [K] (cells)."""
+    by distance to cell centres (ties: the first in row-major order): cells int32
+    [K, 2] and distances float [K] (cells). The points go in chunks whose distances
+    take at most ``chunk_bytes``, so many objects on a large map fit in memory."""
     fr, fc = np.nonzero(free)
     centres = np.stack([fr + 0.5, fc + 0.5], axis=1)
-    d = np.linalg.norm(points_cells[:, None, :] - centres[None, :, :], axis=-1)
-    j = np.argmin(d, axis=1)
-    return np.stack([fr[j], fc[j]], axis=1).astype(np.int32), d[np.arange(len(j)), j]
+    pts = np.asarray(points_cells, np.float64).reshape(-1, 2)
+    step = max(1, int(chunk_bytes) // max(1, 24 * len(fr)))
+    j = np.zeros(len(pts), np.int64)
+    dist = np.zeros(len(pts))
+    for a in range(0, len(pts), step):
+        d = np.linalg.norm(pts[a : a + step, None, :] - centres[None, :, :], axis=-1)
+        j[a : a + step] = np.argmin(d, axis=1)
+        dist[a : a + step] = d[np.arange(len(d)), j[a : a + step]]
+    return np.stack([fr[j], fc[j]], axis=1).astype(np.int32), dist
 
 
 # --------------------------------------------------------------------------- convert
@@ -308,20 +352,29 @@ def convert_plan(
     min_wall_thickness_px: int = 1,
     doorways_px=(),
     min_room_m2: float = 1.0,
+    max_pixels: int = MAX_IMAGE_PIXELS,
+    max_objects: int = DEFAULT_MAX_OBJECTS,
 ) -> Conversion:
-    """Convert one plan (module doc); returns the environment and a report."""
+    """Convert one plan (module doc); returns the environment and a report. Before
+    anything is decoded: at most ``max_objects`` sensor rows, an image of at most
+    ``max_pixels`` pixels (from its header) whose grid fits ``MAX_SIDE`` cells a side
+    and whose conversion (``BYTES_PER_PIXEL``) fits half the available memory."""
     if not (math.isfinite(metres_per_pixel) and math.isfinite(resolution) and metres_per_pixel > 0 and resolution > 0):
         raise InputError(f"scale must be > 0 (metres_per_pixel={metres_per_pixel}, resolution={resolution})")
-    sensors = read_sensor_table(sensors_px_csv, class_map_csv)
-    rgb = read_image(image_path)
+    sensors = read_sensor_table(sensors_px_csv, class_map_csv, max_objects)
+    im = open_image(image_path, max_pixels)
+    w, h = im.size
     px = resolution / metres_per_pixel
-    cells = (int(math.ceil(rgb.shape[0] / px)), int(math.ceil(rgb.shape[1] / px)))
+    cells = (int(math.ceil(h / px)), int(math.ceil(w / px)))
     if max(cells) > MAX_SIDE:
         raise InputError(
             f"at {metres_per_pixel:g} m per pixel and {resolution:g} m per cell the grid would be "
             f"{cells[0]} x {cells[1]} cells; at most {MAX_SIDE} a side are supported",
             file=str(image_path),
         )
+    check_memory(w * h * BYTES_PER_PIXEL, f"converting a plan of {w} x {h} pixels",
+                 "give a smaller image (fewer pixels per metre)", file=str(image_path), field="--max-pixels")  # fmt: skip
+    rgb = decode_image(im, image_path)
     walls = wall_mask(rgb, dark_threshold, max_chroma, min_wall_extent_px, bridge_px, min_wall_thickness_px)
     walls = clear_rects(draw_segments(walls, extra_walls_px), doorways_px)
     inside = enclosed(~resample(walls, px, min_wall_pixels))
@@ -421,8 +474,15 @@ def too_far(conv, max_snap: float) -> str | None:
 
 
 __all__ = [
+    "BYTES_PER_PIXEL",
+    "DEFAULT_MAX_OBJECTS",
     "DEFAULT_MAX_SNAP",
+    "MAX_IMAGE_PIXELS",
+    "NEAREST_CHUNK_BYTES",
+    "decode_image",
     "environment_json",
+    "open_image",
+    "open_lazily",
     "read_boxes",
     "too_far",
     "Conversion",

@@ -55,9 +55,12 @@ and a metric pose lands in the coarse cell that holds its pixel; where the image
 height or width is not a multiple of ``k``, the incomplete blocks of the top rows and
 right columns are padded with blocked pixels (the grid grows to ``ceil(H / k) x
 ceil(W / k)``; nothing of the map is dropped). The image is at most
-``MAX_IMAGE_SIDE`` pixels a side and ``MAX_IMAGE_PIXELS`` in all, and the grid at
-most ``environment.MAX_SIDE`` cells a side: both are checked from the image's header,
-before it is decoded.
+``MAX_IMAGE_SIDE`` pixels a side and ``max_pixels`` in all (``floorplan.MAX_IMAGE_PIXELS``
+by default; ``convert-map --max-pixels``), the grid at most ``environment.MAX_SIDE``
+cells a side, and reading it (``BYTES_PER_PIXEL``) within half the available memory:
+all are checked from the image's header, before it is decoded. An objects file of
+more than ``max_objects`` objects (``floorplan.DEFAULT_MAX_OBJECTS``; ``--max-objects``)
+is refused before the image is read.
 
 **The objects file** (YAML, or JSON if its name ends in ``.json``)::
 
@@ -86,7 +89,6 @@ resolution gives the same grid, origin and objects.
 
 from __future__ import annotations
 
-import io
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -107,8 +109,15 @@ from jaxplace.formats.environment import (
     parse_class,
 )
 from jaxplace.formats.files import read_bytes, write_folder
-from jaxplace.formats.floorplan import DEFAULT_MAX_SNAP, MAX_IMAGE_PIXELS, nearest_free
+from jaxplace.formats.floorplan import (
+    DEFAULT_MAX_OBJECTS,
+    DEFAULT_MAX_SNAP,
+    MAX_IMAGE_PIXELS,
+    nearest_free,
+    open_lazily,
+)
 from jaxplace.formats.jsonio import as_bool, as_list, as_str, check_keys, describe, number, read_json, require
+from jaxplace.formats.memory import check_count, check_memory
 
 #: Keys of a map file (module doc), the required ones first.
 MAP_KEYS = ("image", "resolution", "origin", "negate", "occupied_thresh", "free_thresh", "mode")
@@ -119,8 +128,11 @@ MODES = ("trinary", "scale", "raw")
 MAX_YAW = 1e-9
 #: How close ``resolution / map resolution`` must be to a whole number.
 RATIO_TOLERANCE = 1e-6
-#: Largest side of a map image (pixels); ``MAX_IMAGE_PIXELS`` bounds its area.
+#: Largest side of a map image (pixels); ``max_pixels`` bounds its area.
 MAX_IMAGE_SIDE = 16384
+#: Peak memory of reading a map, per pixel of its image (bytes): 8 measured for a grey
+#: image (``experiments/converter_memory.py``); doubled for colour and alpha.
+BYTES_PER_PIXEL = 16
 #: Largest map file and objects file read (bytes).
 MAX_MAP_FILE_BYTES = 1024 * 1024
 MAX_OBJECTS_BYTES = yamlio.MAX_BYTES
@@ -236,31 +248,29 @@ def block_factor(map_resolution: float, resolution: float | None, where: Where) 
 # --------------------------------------------------------------------------- the image
 
 
-def _open_image(info: MapInfo, factor: int):
+def _open_image(info: MapInfo, factor: int, max_pixels: int = MAX_IMAGE_PIXELS):
     """The map's image, decoded after its size (from the header) is checked."""
-    from PIL import Image
-
     where = Where(file=info.file, field="image")
     try:
         data = read_bytes(info.image)
     except InputError as e:
         raise where.error(f"{info.image}: {e.message}") from None
     try:
-        im = Image.open(io.BytesIO(data))
+        im = open_lazily(data)
         w, h = im.size
     except Exception as e:  # PIL raises many kinds (UnidentifiedImageError, SyntaxError, ...)
         raise where.error(f"{info.image}: cannot read the image ({type(e).__name__})") from None
-    if max(w, h) > MAX_IMAGE_SIDE or w * h > MAX_IMAGE_PIXELS:
-        raise where.error(
-            f"{info.image}: the image has {w} x {h} pixels; at most {MAX_IMAGE_SIDE} a side and "
-            f"{MAX_IMAGE_PIXELS} in all are read"
-        )
+    if max(w, h) > MAX_IMAGE_SIDE:
+        raise where.error(f"{info.image}: the image has {w} x {h} pixels; at most {MAX_IMAGE_SIDE} a side are read")
+    check_count(w * h, max_pixels, f"pixels ({w} x {h}) in {info.image}", "--max-pixels", file=info.file)
     cells = (-(-h // factor), -(-w // factor))
     if max(cells) > MAX_SIDE:
         raise where.error(
             f"{info.image}: {w} x {h} pixels of {info.resolution:g} m make a grid of {cells[0]} x {cells[1]} cells; "
             f"at most {MAX_SIDE} a side are supported (give a coarser resolution)"
         )
+    check_memory(w * h * BYTES_PER_PIXEL, f"reading a map image of {w} x {h} pixels",
+                 "give a smaller image (a coarser map)", file=info.file, field="--max-pixels")  # fmt: skip
     try:
         im.load()
     except Exception as e:
@@ -323,12 +333,12 @@ def cell_values(info: MapInfo, total, n: int, top: int, alpha) -> np.ndarray:
     return values
 
 
-def read_occupancy(info: MapInfo, factor: int = 1) -> tuple[np.ndarray, int]:
+def read_occupancy(info: MapInfo, factor: int = 1, max_pixels: int = MAX_IMAGE_PIXELS) -> tuple[np.ndarray, int]:
     """The map's cell values (``cell_values``, rows as in the image: the top first)
     and how many pixels of map_saver's unknown grey (205, a grey image's) read as
     free. ``factor``: the block factor the grid will use (its size is checked before
-    the image is decoded)."""
-    im = _open_image(info, factor)
+    the image is decoded, as is ``max_pixels``)."""
+    im = _open_image(info, factor, max_pixels)
     total, n, top, alpha, grey = _channels(im, Where(file=info.file, field="image"))
     values = cell_values(info, total, n, top, alpha)
     unknown_free = 0
@@ -450,6 +460,13 @@ def place_objects(
     )
 
 
+def check_object_count(obj, path, max_objects: int) -> None:
+    """Refuse an objects file's parsed content of more than ``max_objects`` objects
+    (``--max-objects``), before any is placed."""
+    if isinstance(obj, dict) and isinstance(obj.get("objects"), list):
+        check_count(len(obj["objects"]), max_objects, "objects", "--max-objects", file=str(path))
+
+
 def read_objects_file(path) -> object:
     """An objects file's parsed content: JSON if its name ends in ``.json``, else YAML."""
     if str(path).lower().endswith(".json"):
@@ -467,19 +484,27 @@ def convert(
     resolution: float | None = None,
     max_snap: float = DEFAULT_MAX_SNAP,
     name: str | None = None,
+    max_pixels: int = MAX_IMAGE_PIXELS,
+    max_objects: int = DEFAULT_MAX_OBJECTS,
 ) -> Conversion:
     """A map file and (optionally) an objects file as an environment (module doc).
     ``resolution``: the grid's metres per cell, a whole multiple of the map's
     (default: the map's own); ``max_snap``: how far (m) an object or waypoint on a
     blocked cell may move to the nearest free cell; ``name``: default the objects
-    file's, else the map file's stem. Raises ``InputError`` naming the file and field."""
+    file's, else the map file's stem; ``max_pixels``, ``max_objects``: the limits
+    checked before the image is decoded (module doc). Raises ``InputError`` naming
+    the file and field."""
     info = read_map_info(map_yaml)
+    objects = None
+    if objects_path is not None:
+        objects = read_objects_file(objects_path)
+        check_object_count(objects, objects_path, max_objects)
     if resolution is not None and not (MIN_RESOLUTION <= resolution <= MAX_RESOLUTION):
         raise InputError(
             f"must be within [{MIN_RESOLUTION:g}, {MAX_RESOLUTION:g}] m, got {resolution:g}", field="resolution"
         )
     factor = block_factor(info.resolution, resolution, Where(file=info.file, field="resolution"))
-    values, unknown_free = read_occupancy(info, factor)
+    values, unknown_free = read_occupancy(info, factor, max_pixels)
     free = downsample(values == FREE, factor)
     if not free.any():
         raise InputError("the map has no free cell", file=info.file, field="image")
@@ -488,7 +513,7 @@ def convert(
     extent = (values.shape[1] * info.resolution, values.shape[0] * info.resolution)
     placed = NO_OBJECTS
     if objects_path is not None:
-        placed = place_objects(read_objects_file(objects_path), objects_path, frame, free, extent, max_snap)
+        placed = place_objects(objects, objects_path, frame, free, extent, max_snap)
     env = Environment(
         free=free,
         resolution=res,
@@ -604,8 +629,10 @@ __all__ = [
     "IMAGE_FILE",
     "MAP_FILE",
     "MAP_KEYS",
+    "BYTES_PER_PIXEL",
     "MAX_IMAGE_SIDE",
     "MAX_YAW",
+    "check_object_count",
     "MODES",
     "OBJECTS_FILE",
     "OBJECT_KEYS",

@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import NamedTuple
 
 from jaxplace.base.errors import InputError
-from jaxplace.formats.files import read_text
+from jaxplace.formats.files import decode_text, read_bytes
 
 
 class Rows(NamedTuple):
@@ -64,9 +64,21 @@ def parse_rows(text: str, file: str = "<csv>") -> Rows:
     return Rows(header, lines[0][0], out)
 
 
-def read_rows(path: Path) -> list[tuple[int, dict]]:
-    """CSV rows of a file as dicts (values stripped) with their 1-based line numbers."""
-    return parse_rows(read_text(path), str(path)).rows
+def count_lines(data: bytes) -> int:
+    """Lines of a text (the last one counted without its line break)."""
+    return data.count(b"\n") + (1 if data and not data.endswith(b"\n") else 0)
 
 
-__all__ = ["Rows", "csv_rows", "parse_rows", "read_rows"]
+def read_rows(path: Path, max_rows: int | None = None, unit: str = "rows", flag: str = "") -> list[tuple[int, dict]]:
+    """CSV rows of a file as dicts (values stripped) with their 1-based line numbers.
+    ``max_rows``: refuse a file of more lines after its first (``unit`` of work,
+    raised with ``flag``: ``formats.memory.check_count``) before parsing it."""
+    from jaxplace.formats.memory import check_count
+
+    data = read_bytes(path)
+    if max_rows is not None:
+        check_count(max(count_lines(data) - 1, 0), max_rows, unit, flag, file=str(path))
+    return parse_rows(decode_text(data, str(path)), str(path)).rows
+
+
+__all__ = ["Rows", "count_lines", "csv_rows", "parse_rows", "read_rows"]

@@ -24,6 +24,9 @@ from jaxplace.robot.online import Update
 
 #: Most frames of an animation by default.
 MAX_FRAMES = 300
+#: Memory one frame of the animation takes (bytes): the figure's 720 x 336 pixels kept
+#: at one byte each (quantised), twice for the encoder's copy.
+FRAME_BYTES = 2 * 720 * 336
 
 
 def frame_indices(n: int, max_frames: int = MAX_FRAMES) -> np.ndarray:
@@ -137,4 +140,4 @@ def replay_animation(env, updates: Sequence[Update], *, max_frames: int = MAX_FR
     return buf.getvalue()
 
 
-__all__ = ["MAX_FRAMES", "frame_indices", "replay_animation"]
+__all__ = ["FRAME_BYTES", "MAX_FRAMES", "frame_indices", "replay_animation"]

@@ -36,7 +36,7 @@ topic of a type that cannot be read, a message that cannot be deserialized) rais
 from __future__ import annotations
 
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from importlib import resources
 from pathlib import Path
 from typing import NamedTuple
@@ -56,6 +56,11 @@ BAG_VERSION = 9
 ROLES = {"tracks": tuple(rm.TRACK_TYPES), "events": rm.EVENT_TYPES, "robot": rm.POSE_TYPES}
 #: The flag that names each role's topic (for error messages).
 ROLE_FLAGS = {"tracks": "--tracks", "events": "--events", "robot": "--robot"}
+
+
+#: Memory a message read from a bag keeps (bytes): 444 measured for a track message of
+#: one person (``experiments/converter_memory.py``), rounded up.
+BYTES_PER_MESSAGE = 1024
 
 
 class Topic(NamedTuple):
@@ -235,12 +240,16 @@ def read_bag(
     robot: str | None = None,
     transform: rm.Transform2D | Sequence[float] | None = None,
     object_names: Sequence[str] = (),
+    before_reading: Callable[[dict[str, int]], None] | None = None,
 ) -> BagRecording:
     """The recording of a bag (module doc). ``tracks``, ``events``, ``robot``: topic
     names (``None``: found by type; ``""``: none); ``transform``: the pose
     ``(x, y, yaw)`` of the bag's other frame in ``map``; ``object_names``: the
     environment's object names (how an event's text is read,
-    ``ros_messages.event_object``). Events name no person (``replay.FOLLOWED``)."""
+    ``ros_messages.event_object``). Events name no person (``replay.FOLLOWED``).
+    ``before_reading({role: messages})``: called with the chosen topics' message
+    counts from the bag's metadata before any message is read (it sizes the work and
+    may refuse it: ``jaxplace replay --max-messages``)."""
     name = str(path)
     if transform is not None and not isinstance(transform, rm.Transform2D):
         transform = rm.Transform2D(*(float(v) for v in transform))
@@ -253,6 +262,8 @@ def read_bag(
         topics = reader.topics
         chosen = {role: _pick(role, asked, topics, name) for role, asked in (("tracks", tracks), ("events", events), ("robot", robot))}
         chosen = {role: t for role, t in chosen.items() if t is not None}
+        if before_reading is not None:
+            before_reading({role: int(topics[t].msgcount) for role, t in chosen.items()})
         conns = {role: [c for c in reader.connections if c.topic == t] for role, t in chosen.items()}
         try:
             store = typestore(_definitions([c for cs in conns.values() for c in cs]))
@@ -364,6 +375,7 @@ def read_goals(path, topic: str = DEFAULT_GOAL_TOPIC) -> list[tuple[int, int, st
 
 
 __all__ = [
+    "BYTES_PER_MESSAGE",
     "BAG_VERSION",
     "DEFAULT_GOAL_TOPIC",
     "GOAL_BAG_FILES",

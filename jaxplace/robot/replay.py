@@ -41,6 +41,16 @@ from jaxplace.robot.track import Interaction, TrackSample
 
 #: The track id of an event that names no person: the person followed at its update.
 FOLLOWED = -1
+#: Memory an update of a replay keeps (bytes): 1,479 measured on the apartment
+#: (``experiments/converter_memory.py``), rounded up; its path grows with the map
+#: (``update_bytes``).
+BYTES_PER_UPDATE = 2048
+
+
+def update_bytes(shape: tuple[int, int]) -> int:
+    """The memory one update keeps on a map of ``shape`` cells: ``BYTES_PER_UPDATE`` and
+    a path (int64 row and column) as long as the map's height and width together."""
+    return BYTES_PER_UPDATE + 16 * (int(shape[0]) + int(shape[1]))
 
 
 class TrackMessage(NamedTuple):
@@ -255,6 +265,8 @@ def counts(recording: Recording, updates: Sequence[Update], sent: Sequence[Goal]
 
 
 __all__ = [
+    "BYTES_PER_UPDATE",
+    "update_bytes",
     "CSV_COLUMNS",
     "FOLLOWED",
     "Goal",

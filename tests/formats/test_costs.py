@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 from jaxplace.cli import main
 from tests.fixtures import ROOT, corridor_env
@@ -140,12 +141,12 @@ def test_convert_map_image_and_objects_sized_first(robot_map, tmp_path, capsys, 
 
     out = tmp_path / "env.json"
     argv = ["convert-map", str(robot_map / "map.yaml"), "--objects", str(robot_map / "objects.yaml"), "--out", str(out)]
-    n_obj = len([ln for ln in (robot_map / "objects.yaml").read_text().splitlines() if ln.lstrip().startswith("- ")])
+    n_obj = len(yaml.safe_load((robot_map / "objects.yaml").read_text())["objects"])
     refused([*argv, "--max-objects", "1"], capsys, "objects.yaml", f"{n_obj} objects", "limit of 1", "--max-objects")
     header_only_pgm(robot_map / "map.pgm", 9000, 9000)
     refused(argv, capsys, "map.yaml", "81,000,000 pixels", f"limit of {MAX_IMAGE_PIXELS:,}", "--max-pixels")
     memory(monkeypatch, 1 * ONE_GIB)
-    refused([*argv, "--max-pixels", "100000000"], capsys, "map.yaml", "of memory")
+    refused([*argv, "--max-pixels", "100000000", "--resolution", "0.15"], capsys, "map.yaml", "of memory")
     assert not out.exists()
 
 
@@ -167,8 +168,8 @@ def test_replay_messages_counted_from_the_bags_metadata(tmp_path, capsys, monkey
 
     monkeypatch.setattr(bags, "open_reader", no_messages)
     refused([*argv, "--max-messages", "100"], capsys, str(walk), "443 messages", "limit of 100", "--max-messages")
-    memory(monkeypatch, 64 * 1024**2)
-    refused(argv, capsys, str(walk), "of memory")
+    memory(monkeypatch, 8 * 1024**2)
+    refused(argv, capsys, str(walk), "443 messages", "of memory")
     assert not out.exists()
 
 
