@@ -20,6 +20,7 @@ from functools import partial
 import jax
 import numpy as np
 
+from jaxplace.base import grid
 from jaxplace.base.batching import Call, bucketed_size, chunk_calls, dispatch, memory_chunk
 from jaxplace.base.errors import InputError
 from jaxplace.base.padding import MAP_BUCKET, OBJECT_BUCKET, round_up
@@ -319,13 +320,21 @@ def _result(s: Scenario, plans: Plan, row: int) -> dict:
             scenario=s.index,
             field="params",
         )
-    return {
-        "valid": True,
-        "belief": belief.tolist(),
-        "w": w.tolist(),
-        "target": [int(v) for v in plans.target[row]],
-        "utility_max": umax,
-    }
+    target = [int(v) for v in plans.target[row]]
+    out = {"valid": True, "belief": belief.tolist(), "w": w.tolist(), "target": target, "utility_max": umax}
+    note = _cut_off(s, target) if umax == 0.0 else None
+    return out if note is None else out | {"note": note}
+
+
+def _cut_off(s: Scenario, target: list[int]) -> str | None:
+    """Why a valid plan helps nowhere, when the robot's part of the free space holds
+    no object (a room of its own, a cell walled in): the planner keeps to the robot's
+    component (SPEC 9), so the robot stays. None otherwise."""
+    comp = grid.component_of(s.env.free, target)
+    if any(comp[int(r), int(c)] for r, c in s.env.obj_cell):
+        return None
+    r, c = target
+    return f"no object is reachable from the robot's cell [{r}, {c}]: no cell it can reach helps, so it stays"
 
 
 def plan_file(path, *, allow_outside: bool = False) -> dict:
