@@ -13,6 +13,9 @@ costs, without the fixed part). A benchmark, not a test.
 * ``plan``: ``floorplan.convert_plan`` on a synthetic plan (four rooms, one sensor
   each) of 500 x 500 and 1,000 x 1,000 pixels;
 * ``map``: ``nav2.convert`` on a trinary PGM of 500 x 500 and 1,000 x 1,000 pixels;
+* ``json``: ``formats.jsonio.loads`` on documents of five shapes (lists of small
+  integers, of floats, of objects, a map's rows, lists of small lists), the peak per
+  byte of text (``jsonio.BYTES_PER_BYTE``);
 * ``bag``: ``robot.bag.read_bag`` on the example walk of 60 and 240 s (10 Hz tracks),
   and ``robot.replay.replay`` over it (one update per track message).
 
@@ -136,6 +139,27 @@ def map_part(tmp: Path) -> dict:
     return out
 
 
+def json_part() -> dict:
+    import random
+
+    from jaxplace.formats import jsonio
+
+    rng = random.Random(0)
+    docs = {
+        "integers": [rng.randint(0, 9) for _ in range(2_000_000)],
+        "floats": [rng.random() for _ in range(500_000)],
+        "objects": [{"class": "bed", "cell": [i % 50, i % 7]} for i in range(200_000)],
+        "map rows": {"map": ["." * 4000 for _ in range(2000)]},
+        "small lists": [[[1, 2], [3]] for _ in range(300_000)],
+    }
+    out = {}
+    for name, doc in docs.items():
+        text = json.dumps(doc)
+        p = peak(lambda t=text: jsonio.loads(t, "doc"))
+        out[name] = {"bytes": len(text), "peak_bytes": p, "bytes_per_byte": p / len(text)}
+    return out
+
+
 def bag_part(tmp: Path) -> dict:
     sys.path.insert(0, str(ROOT / "experiments"))
     from make_example_bag import write_bag
@@ -173,7 +197,8 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
-        result = {"log": log_part(tmp), "plan": plan_part(tmp), "map": map_part(tmp), "bag": bag_part(tmp)}
+        result = {"log": log_part(tmp), "plan": plan_part(tmp), "map": map_part(tmp), "json": json_part(),
+                  "bag": bag_part(tmp)}  # fmt: skip
     result = {"machine": record(), **result}
     text = json.dumps(result, indent=1)
     print(text)

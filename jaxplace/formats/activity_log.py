@@ -27,9 +27,9 @@ A log is a CSV file (``#`` comment lines and blank lines skipped) with the colum
   and test data).
 
 Every error names the file, the line and the field. Before a log is parsed its lines
-are counted: more than ``max_rows`` (``MAX_ROWS`` by default; ``convert-log
+after the first are counted: more than ``max_rows`` (``MAX_ROWS`` by default; ``convert-log
 --max-rows``), or more than half the available memory at ``BYTES_PER_ROW`` each, is
-refused (``formats.memory``).
+refused (``formats.memory``; ``tables.BYTES_PER_ROW``).
 """
 
 from __future__ import annotations
@@ -50,9 +50,6 @@ DEFAULT_GAP_MIN = 5.0
 #: Most lines of a log read by default (``convert-log --max-rows``): years of a home's
 #: sensor events (the MIT data's two weeks are a few thousand).
 MAX_ROWS = 1_000_000
-#: Peak memory of reading and converting one row (bytes): 843 measured for ISO times
-#: (``experiments/converter_memory.py``), rounded up.
-BYTES_PER_ROW = 1536
 
 
 class Use(NamedTuple):
@@ -138,16 +135,10 @@ def parse_log(text: str, env, file: str = "<log>") -> tuple[list[Use], str, obje
 
 def load_log(path, env, max_rows: int = MAX_ROWS) -> tuple[list[Use], str, object]:
     """``parse_log`` of a file, its lines counted and sized first (module doc)."""
-    from jaxplace.formats.files import decode_text, read_bytes
-    from jaxplace.formats.memory import check_count, check_memory
-    from jaxplace.formats.tables import count_lines
+    from jaxplace.formats.tables import read_table_text
 
-    data = read_bytes(path)
-    rows = count_lines(data)
-    check_count(rows, max_rows, "rows (lines of the log)", "--max-rows", file=str(path))
-    check_memory(rows * BYTES_PER_ROW + 4 * len(data), f"reading {rows:,} rows", "split the log into parts",
-                 file=str(path), field="--max-rows")  # fmt: skip
-    return parse_log(decode_text(data, str(path)), env, str(path))
+    text = read_table_text(path, max_rows, "rows (lines after the first)", "--max-rows")
+    return parse_log(text, env, str(path))
 
 
 def segments(uses: Sequence[Use], gap_s: float) -> list[list[Use]]:
@@ -220,7 +211,6 @@ def split_paths(out) -> tuple[Path, Path]:
 
 
 __all__ = [
-    "BYTES_PER_ROW",
     "DEFAULT_GAP_MIN",
     "LOG_COLUMNS",
     "MAX_ROWS",

@@ -9,6 +9,9 @@ but float32 programs cannot hold are read so that the check of their field can n
 it: ``NaN`` and ``Infinity`` become non-finite floats, and integers of more than
 ``MAX_INT_DIGITS`` digits (``10**400``, a 5000-digit number) become ``inf``.
 
+Before a file is parsed, its parsed size (at most ``BYTES_PER_BYTE`` times its bytes)
+is checked against half the available memory (``formats.memory.check_memory``).
+
 ``number`` is the one check of a number's type and range: finite, inside float32,
 integer where asked, within bounds.
 """
@@ -20,7 +23,8 @@ import math
 
 from jaxplace.base.errors import InputError, Where
 from jaxplace.base.settings import FLOAT32_MAX, SETTINGS, check
-from jaxplace.formats.files import read_text
+from jaxplace.formats.files import decode_text, read_bytes
+from jaxplace.formats.memory import check_memory, gib
 
 #: Largest JSON input file read (bytes).
 MAX_BYTES = 256 * 1024 * 1024
@@ -28,7 +32,10 @@ MAX_BYTES = 256 * 1024 * 1024
 MAX_DEPTH = 64
 #: Integers with more digits than this are read as ``inf`` (then rejected by their field's check).
 MAX_INT_DIGITS = 30
-#: Largest magnitude a float32 holds.
+#: Memory of a parsed document per byte of its text, at most: 18 measured for lists of
+#: small lists (Python objects of a few bytes of text each), 1-10 for maps, objects
+#: and numbers (``experiments/converter_memory.py``'s JSON part), rounded up.
+BYTES_PER_BYTE = 20
 
 
 def _int(text: str):
@@ -89,8 +96,12 @@ def loads(text: str, file: str | None = None) -> object:
 
 
 def read_json(path) -> object:
-    """The JSON of a file (module doc). ``InputError`` naming the file otherwise."""
-    return loads(read_text(path, max_bytes=MAX_BYTES), str(path))
+    """The JSON of a file (module doc), sized against the memory before it is parsed.
+    ``InputError`` naming the file otherwise."""
+    data = read_bytes(path, max_bytes=MAX_BYTES)
+    check_memory(len(data) * BYTES_PER_BYTE, f"reading {gib(len(data))} of JSON", "give a smaller file",
+                 file=str(path))  # fmt: skip
+    return loads(decode_text(data, str(path)), str(path))
 
 
 # --------------------------------------------------------------------------- values
@@ -200,6 +211,7 @@ def setting(key: str, x, where: Where):
 __all__ = [
     "setting",
     "FLOAT32_MAX",
+    "BYTES_PER_BYTE",
     "MAX_BYTES",
     "MAX_DEPTH",
     "MAX_INT_DIGITS",

@@ -52,7 +52,9 @@ def gib(n: float) -> str:
     """Bytes as a short human-readable size."""
     if n >= 1024**3:
         return f"{n / 1024**3:.1f} GiB"
-    return f"{n / 1024**2:.0f} MiB"
+    if n >= 1024**2:
+        return f"{n / 1024**2:.0f} MiB"
+    return f"{n / 1024:.0f} KiB"
 
 
 def check_count(figure: int, limit: int, unit: str, flag: str, *, file: str | None = None) -> None:

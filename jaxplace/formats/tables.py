@@ -5,7 +5,8 @@ the header; a row with more fields than the header is an error naming its line.
 Every CSV text jaxplace reads goes through ``csv_rows``: what the ``csv`` module
 refuses (a field longer than ``csv.field_size_limit()``, 128 KiB by default, a NUL
 byte, a torn quote) is an ``InputError`` naming the file and the line, never a
-``csv.Error``.
+``csv.Error``. A file's lines are counted before it is parsed, and its rows
+(``BYTES_PER_ROW`` each) sized against half the available memory.
 """
 
 from __future__ import annotations
@@ -18,6 +19,10 @@ from typing import NamedTuple
 
 from jaxplace.base.errors import InputError
 from jaxplace.formats.files import decode_text, read_bytes
+
+#: Memory of one parsed row (bytes): a log's row and its use take 843
+#: (``experiments/converter_memory.py``), rounded up.
+BYTES_PER_ROW = 1536
 
 
 class Rows(NamedTuple):
@@ -69,16 +74,26 @@ def count_lines(data: bytes) -> int:
     return data.count(b"\n") + (1 if data and not data.endswith(b"\n") else 0)
 
 
-def read_rows(path: Path, max_rows: int | None = None, unit: str = "rows", flag: str = "") -> list[tuple[int, dict]]:
-    """CSV rows of a file as dicts (values stripped) with their 1-based line numbers.
-    ``max_rows``: refuse a file of more lines after its first (``unit`` of work,
-    raised with ``flag``: ``formats.memory.check_count``) before parsing it."""
-    from jaxplace.formats.memory import check_count
+def read_table_text(path, max_rows: int | None = None, unit: str = "rows", flag: str = "") -> str:
+    """The text of a CSV file, sized before it is parsed: more lines after its first
+    than ``max_rows`` (``unit`` of work, raised with ``flag``:
+    ``formats.memory.check_count``), or rows (``BYTES_PER_ROW`` each) beyond half the
+    available memory, are refused."""
+    from jaxplace.formats.memory import check_count, check_memory
 
     data = read_bytes(path)
+    rows = max(count_lines(data) - 1, 0)
     if max_rows is not None:
-        check_count(max(count_lines(data) - 1, 0), max_rows, unit, flag, file=str(path))
-    return parse_rows(decode_text(data, str(path)), str(path)).rows
+        check_count(rows, max_rows, unit, flag, file=str(path))
+    check_memory(rows * BYTES_PER_ROW + 4 * len(data), f"reading {rows:,} {unit}", "give a smaller table",
+                 file=str(path), field=flag or None)  # fmt: skip
+    return decode_text(data, str(path))
 
 
-__all__ = ["Rows", "count_lines", "csv_rows", "parse_rows", "read_rows"]
+def read_rows(path: Path, max_rows: int | None = None, unit: str = "rows", flag: str = "") -> list[tuple[int, dict]]:
+    """CSV rows of a file as dicts (values stripped) with their 1-based line numbers,
+    sized first (``read_table_text``)."""
+    return parse_rows(read_table_text(path, max_rows, unit, flag), str(path)).rows
+
+
+__all__ = ["BYTES_PER_ROW", "Rows", "count_lines", "csv_rows", "parse_rows", "read_rows", "read_table_text"]

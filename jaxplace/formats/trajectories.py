@@ -232,11 +232,11 @@ def parse_trajectory_csv(text: str, envs: Sequence, file: str = "<csv>") -> list
 
 def load_trajectories(path, envs: Sequence) -> list[Recorded]:
     """A trajectory file: CSV if its name ends in ``.csv``, else JSON (module doc)."""
-    from jaxplace.formats.files import read_text
+    from jaxplace.formats.tables import read_table_text
 
     path = Path(path)
     if path.suffix.lower() == ".csv":
-        return parse_trajectory_csv(read_text(path), envs, str(path))
+        return parse_trajectory_csv(read_table_text(path), envs, str(path))
     return parse_trajectories(read_json(path), envs, Where(file=str(path)))
 
 

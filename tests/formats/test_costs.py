@@ -62,7 +62,7 @@ def test_convert_log_of_too_many_rows_is_refused_before_parsing(named_env, tmp_p
 
     monkeypatch.setattr(tables, "parse_rows", lambda *a, **k: pytest.fail("the log was parsed"))
     log, out = tmp_path / "log.csv", tmp_path / "traj.json"
-    log.write_bytes(b"start,end,object\n" + b"0,1,bed\n" * activity_log.MAX_ROWS)
+    log.write_bytes(b"start,end,object\n" + b"0,1,bed\n" * (activity_log.MAX_ROWS + 1))
     argv = ["convert-log", str(log), "--env", str(named_env), "--out", str(out)]
     refused(argv, capsys, str(log), "field '--max-rows'", f"{activity_log.MAX_ROWS + 1:,} rows", "limit of 1,000,000")
     assert not out.exists()
@@ -72,11 +72,12 @@ def test_convert_log_rows_limit_and_memory(named_env, tmp_path, capsys, monkeypa
     log, out = tmp_path / "log.csv", tmp_path / "traj.json"
     log.write_text("# a comment\nstart,end,object\n0,10,bed\n12,15,sofa\n")
     argv = ["convert-log", str(log), "--env", str(named_env), "--out", str(out), "--quiet"]
-    refused([*argv, "--max-rows", "3"], capsys, "4 rows", "limit of 3", "--max-rows")
-    assert main([*argv, "--max-rows", "4"]) == 0 and out.exists()
+    refused([*argv, "--max-rows", "2"], capsys, "3 rows", "limit of 2", "--max-rows")
+    assert main([*argv, "--max-rows", "3"]) == 0 and out.exists()
     out.unlink()
-    memory(monkeypatch, 4096)
-    refused(argv, capsys, str(log), "4 rows", "of memory", "available")
+    log.write_text("start,end,object\n" + "0,10,bed\n12,15,sofa\n" * 1000)
+    memory(monkeypatch, 1024**2)  # half of it: 512 KiB, for 2,000 rows of 1.5 KiB
+    refused(argv, capsys, str(log), "2,000 rows", "about 3 MiB of memory", "1 MiB available")
     assert not out.exists()
 
 
@@ -185,3 +186,35 @@ def test_nearest_free_in_chunks_equals_all_at_once():
     j = np.argmin(dist, axis=1)
     np.testing.assert_array_equal(cells, np.stack([fr[j], fc[j]], 1))
     np.testing.assert_allclose(d, dist[np.arange(300), j])
+
+
+# --------------------------------------------------------------------------- every JSON and CSV input
+
+
+def test_json_and_csv_inputs_are_sized_against_memory_before_parsing(tmp_path, capsys, monkeypatch):
+    """A JSON document takes up to 18 times its bytes once parsed (lists of small lists,
+    ``experiments/converter_memory.py``'s figures), a CSV row about 1 KiB: both are
+    estimated before parsing, so a 256 MiB input on a small machine is one line, not an
+    out-of-memory kill half way (``evaluate --trajectories FILE`` here)."""
+    from jaxplace.formats import jsonio, tables
+
+    def only_small(real, what):
+        def parse(text, *a, **k):
+            assert len(text) < 100_000, f"the {what} was parsed"
+            return real(text, *a, **k)
+
+        return parse
+
+    monkeypatch.setattr(jsonio.json, "loads", only_small(jsonio.json.loads, "JSON"))
+    monkeypatch.setattr(tables, "parse_rows", only_small(tables.parse_rows, "table"))
+    traj_json, traj_csv = tmp_path / "t.json", tmp_path / "t.csv"
+    traj_json.write_text(json.dumps({"trajectories": [[[1, 2], [3]]] * 20_000}))
+    traj_csv.write_text("trajectory,object,dwell_s\n" + "0,bed,1\n" * 20_000)
+    env = tmp_path / "corridor.json"
+    env.write_text(json.dumps(corridor_env().to_json()))
+    memory(monkeypatch, 4 * 1024**2)
+    for path in (traj_json, traj_csv):
+        argv = ["evaluate", "--envs", str(env), "--trajectories", str(path), "--quiet", "--out", str(tmp_path / "out")]
+        assert main(argv) == 2
+        one_line(capsys, str(path), "of memory", "available")
+    assert not (tmp_path / "out").exists()
