@@ -57,7 +57,7 @@ import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
 from jaxplace.base import frame as frames
-from jaxplace.base import settings
+from jaxplace.base import grid, settings
 from jaxplace.base.entry import entry_point
 from jaxplace.base.grid import NEIGHBOURS
 from jaxplace.core import geodesic
@@ -364,7 +364,7 @@ class Update(NamedTuple):
     """What ``Planner.update`` returns (host values)."""
 
     stamp: float  # the call's stamp, s (as given)
-    status: str  # "ok", "no_track", "lost", "person_off_map", "robot_off_map", "nothing_reachable"
+    status: str  # "ok", "no_track", "lost", "person_off_map", "robot_off_map", "nothing_reachable", "robot_cut_off"
     goal: tuple[int, int] | None  # the goal cell (row, col) to drive to; None before the first
     goal_pose: tuple[float, float, float] | None  # (x, y, yaw) in the map frame: the goal cell's centre, facing the person
     new_goal: bool  # the goal changed at this call (send it)
@@ -433,6 +433,9 @@ class Planner:
         candidates = prune(scene, fields, model, settings=pruning)
         origin = jnp.asarray(env.origin, jnp.float32)
         self.known = Known(scene, fields, candidates, model, params.as_arrays(), origin)
+        labels = grid.components_host(env.free)
+        self._labels = labels  # component of every cell (host): whether the robot is cut off
+        self._object_labels = {int(labels[int(r), int(c)]) for r, c in env.obj_cell}
         self.reset()
 
     @property
@@ -549,6 +552,10 @@ class Planner:
             status = "lost"
         else:
             status = _STATUS.get(int(plan.status), "ok")
+        if status == "ok" and float(plan.utility_max) == 0.0:
+            r, c = (int(v) for v in plan.target)  # utility 0: the robot stays at its own cell
+            if int(self._labels[r, c]) not in self._object_labels:
+                status = "robot_cut_off"
         has_goal = int(s.goal[0]) >= 0
         person = None
         if seen:

@@ -228,3 +228,25 @@ def test_the_planner_example_of_the_robot_page_runs():
     exec(compile(blocks[0], "docs/robot.md", "exec"), names)
     u = names["u"]
     assert u.status == "ok" and u.new_goal and u.goal is not None and u.last_object >= 0 and len(u.path) > 1
+
+
+def test_a_robot_where_no_object_is_reachable_is_cut_off_and_stays(env, fresh):
+    """A free cell walled in on its own (same shapes as the apartment: the compiled
+    programs are shared): the robot there keeps to its part of the free space, where
+    no cell helps; the update says so (``robot_cut_off``) instead of a silent ``ok``."""
+    from dataclasses import replace
+
+    from jaxplace.base import grid
+
+    blocked = ~np.pad(env.free, 1)
+    walled = blocked[1:-1, 1:-1] & blocked[:-2, 1:-1] & blocked[2:, 1:-1] & blocked[1:-1, :-2] & blocked[1:-1, 2:]
+    r, c = (int(v) for v in np.argwhere(walled)[0])
+    free = env.free.copy()
+    free[r, c] = True
+    assert grid.component_of(free, (r, c)).sum() == 1
+    cut = Planner(replace(env, free=free))
+    person = walk(env, 1)[0]
+    u = cut.update(person, (*centre_of(env.frame, r, c), 0.0))
+    assert u.status == "robot_cut_off" and u.utility == 0.0 and u.goal == (r, c)
+    free_cell = np.argwhere(env.free)[0]
+    assert fresh.update(person, (*centre_of(env.frame, *free_cell), 0.0)).status == "ok"
