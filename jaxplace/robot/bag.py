@@ -58,7 +58,7 @@ ROLES = {"tracks": tuple(rm.TRACK_TYPES), "events": rm.EVENT_TYPES, "robot": rm.
 ROLE_FLAGS = {"tracks": "--tracks", "events": "--events", "robot": "--robot"}
 
 
-#: Memory a message read from a bag keeps (bytes): 444 measured for a track message of
+#: Memory a message read from a bag keeps (bytes): about 440 measured for a track message of
 #: one person (``experiments/converter_memory.py``), rounded up.
 BYTES_PER_MESSAGE = 1024
 

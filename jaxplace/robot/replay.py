@@ -41,7 +41,7 @@ from jaxplace.robot.track import Interaction, TrackSample
 
 #: The track id of an event that names no person: the person followed at its update.
 FOLLOWED = -1
-#: Memory an update of a replay keeps (bytes): 1,479 measured on the apartment
+#: Memory an update of a replay keeps (bytes): about 1,480 measured on the apartment
 #: (``experiments/converter_memory.py``), rounded up; its path grows with the map
 #: (``update_bytes``).
 BYTES_PER_UPDATE = 2048
