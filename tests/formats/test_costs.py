@@ -218,3 +218,22 @@ def test_json_and_csv_inputs_are_sized_against_memory_before_parsing(tmp_path, c
         assert main(argv) == 2
         one_line(capsys, str(path), "of memory", "available")
     assert not (tmp_path / "out").exists()
+
+
+def test_a_checkpoint_that_unpacks_past_its_bound_is_refused_before_unpacking(monkeypatch):
+    """``tune --resume`` reads the checkpoint beside ``--out``: a zip whose directory
+    says it unpacks to more than ``MAX_UNPACKED_BYTES`` (a zip bomb: 8 MiB of zeros
+    here, the bound lowered to 1 MiB) is one line before anything is unpacked."""
+    import io
+    import zipfile
+
+    from jaxplace.base.errors import InputError
+    from jaxplace.evaluation.tune import checkpoint
+
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
+        z.writestr("meta.npy", b"\0" * (8 * 1024**2))
+    monkeypatch.setattr(checkpoint, "MAX_UNPACKED_BYTES", 1024**2)
+    monkeypatch.setattr(np, "load", lambda *a, **k: pytest.fail("the checkpoint was unpacked"))
+    with pytest.raises(InputError, match="unpacks to 8,388,608 bytes, more than 1,048,576"):
+        checkpoint.from_bytes(buf.getvalue(), "print", "run.checkpoint.npz")

@@ -20,6 +20,10 @@ from jaxplace.evaluation.tune.fit import FitState, History
 
 #: Format version of the file (a checkpoint of another version is refused).
 VERSION = 1
+#: Most bytes a checkpoint may unpack to (its zip directory's sizes, checked before
+#: anything is unpacked): a run of 100,000 steps writes a few MB; more is no checkpoint
+#: of ours (a zip bomb).
+MAX_UNPACKED_BYTES = 256 * 1024 * 1024
 
 
 def path_for(out) -> str:
@@ -59,6 +63,17 @@ def from_bytes(data: bytes, print_: str, file: str) -> FitState:
     """The state in a checkpoint's bytes; ``InputError`` naming ``file`` if they are not
     a checkpoint of this run."""
     try:
+        with zipfile.ZipFile(io.BytesIO(data)) as z:
+            unpacked = sum(i.file_size for i in z.infolist())
+    except (OSError, ValueError, zipfile.BadZipFile):
+        raise InputError("not a jaxplace tune checkpoint (delete it to start again)", file=file) from None
+    if unpacked > MAX_UNPACKED_BYTES:
+        raise InputError(
+            f"not a jaxplace tune checkpoint: it unpacks to {unpacked:,} bytes, more than "
+            f"{MAX_UNPACKED_BYTES:,} (delete it to start again)",
+            file=file,
+        )
+    try:
         with np.load(io.BytesIO(data), allow_pickle=False) as npz:
             arrays = {k: npz[k] for k in npz.files}
         meta = json.loads(arrays.pop("meta").tobytes().decode())
@@ -84,4 +99,4 @@ def from_bytes(data: bytes, print_: str, file: str) -> FitState:
     )
 
 
-__all__ = ["VERSION", "fingerprint", "from_bytes", "path_for", "to_bytes"]
+__all__ = ["MAX_UNPACKED_BYTES", "VERSION", "fingerprint", "from_bytes", "path_for", "to_bytes"]
