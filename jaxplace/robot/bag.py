@@ -42,6 +42,7 @@ from pathlib import Path
 from typing import NamedTuple
 
 from jaxplace.base.errors import InputError
+from jaxplace.formats import yamlio
 from jaxplace.robot import ros_messages as rm
 from jaxplace.robot.replay import FOLLOWED, Goal, Recording, RobotPose, TrackMessage, sort_recording
 from jaxplace.robot.track import Interaction
@@ -58,6 +59,8 @@ ROLES = {"tracks": tuple(rm.TRACK_TYPES), "events": rm.EVENT_TYPES, "robot": rm.
 ROLE_FLAGS = {"tracks": "--tracks", "events": "--events", "robot": "--robot"}
 
 
+#: Largest ``metadata.yaml`` read (bytes): a bag of thousands of topics writes tens of KB.
+MAX_METADATA_BYTES = 1024 * 1024
 #: Memory a message read from a bag keeps (bytes): about 440 measured for a track message of
 #: one person (``experiments/converter_memory.py``), rounded up.
 BYTES_PER_MESSAGE = 1024
@@ -144,6 +147,11 @@ def open_reader(path):
         raise InputError(f"not a ROS 2 bag: a ROS 2 bag is a folder holding metadata.yaml{hint}", file=name)
     if not (p / "metadata.yaml").is_file():
         raise InputError("not a ROS 2 bag: the folder holds no metadata.yaml", file=name)
+    # the package's YAML reader first (a regular file of at most MAX_METADATA_BYTES, no
+    # aliases, no key twice): rosbags parses it with a loader that expands aliases
+    meta = yamlio.read_yaml(p / "metadata.yaml", max_bytes=MAX_METADATA_BYTES)
+    if not isinstance(meta, dict) or "rosbag2_bagfile_information" not in meta:
+        raise InputError("not a ROS 2 bag: no rosbag2_bagfile_information", file=str(p / "metadata.yaml"))
     try:
         return Reader(p)
     except ReaderError as e:
@@ -376,6 +384,7 @@ def read_goals(path, topic: str = DEFAULT_GOAL_TOPIC) -> list[tuple[int, int, st
 
 __all__ = [
     "BYTES_PER_MESSAGE",
+    "MAX_METADATA_BYTES",
     "BAG_VERSION",
     "DEFAULT_GOAL_TOPIC",
     "GOAL_BAG_FILES",

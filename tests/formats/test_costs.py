@@ -237,3 +237,26 @@ def test_a_checkpoint_that_unpacks_past_its_bound_is_refused_before_unpacking(mo
     monkeypatch.setattr(np, "load", lambda *a, **k: pytest.fail("the checkpoint was unpacked"))
     with pytest.raises(InputError, match="unpacks to 8,388,608 bytes, more than 1,048,576"):
         checkpoint.from_bytes(buf.getvalue(), "print", "run.checkpoint.npz")
+
+
+def test_a_bags_metadata_goes_through_the_yaml_reader(tmp_path, capsys):
+    """``rosbags`` parses ``metadata.yaml`` itself; the package's YAML reader reads it
+    first, so aliases that expand (a million values here; a billion take a few more
+    lines), a key given twice or a huge file are one line naming the file and the line."""
+    walk = ROOT / "examples" / "robot" / "walk"
+    bag = tmp_path / "bag"
+    bag.mkdir()
+    for f in walk.iterdir():
+        (bag / f.name).write_bytes(f.read_bytes())
+    meta = (walk / "metadata.yaml").read_text()
+    laughs = "".join(f"x{i}: &x{i} [{', '.join([f'*x{i - 1}'] * 10)}]\n" for i in range(1, 7))
+    out = tmp_path / "replay"
+    argv = ["replay", str(bag), "--env", "apartment", "--out", str(out), "--quiet", "--no-animation"]
+    for text, words in (
+        (meta.replace("rosbag2_bagfile_information:", "x0: &x0 [0]\n" + laughs + "rosbag2_bagfile_information:"),
+         ("metadata.yaml", "line 1", "not allowed")),
+        (meta + "rosbag2_bagfile_information: {}\n", ("metadata.yaml", "twice")),
+    ):  # fmt: skip
+        (bag / "metadata.yaml").write_text(text)
+        refused(argv, capsys, *words)
+    assert not out.exists()
