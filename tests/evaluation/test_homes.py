@@ -4,8 +4,10 @@ The homes: ``components`` (objects in one room, a second room without objects an
 free cell walled in on its own: several free components, cells from which no
 object is reachable), ``tiny`` (two free cells, two objects) and ``one`` (a single
 object: ``evaluate`` refuses it, a trajectory needs two). What is cheap runs here:
-the refusals of ``evaluate``, ``sweep`` and ``tune`` (before any work), ``plan`` on
-all of them, ``convert-map`` there and back and ``convert-log``. ``sweep``, ``tune``
+the refusals of ``evaluate``, ``sweep`` and ``tune`` (before any work), ``convert-map``
+there and back and ``convert-log``; ``plan`` on such homes (the robot cut off from the
+objects, one object, two free cells) is in ``tests/formats/test_scenario.py``'s batch,
+and ``replay``'s robot cut off in ``tests/robot/test_online.py``. ``sweep``, ``tune``
 and ``replay`` on ``components`` and ``tiny`` run their closed loops for a minute
 and more; their home-specific parts are ``tests/evaluation/test_robust.py``'s
 (tuning candidates of a walled-in cell, a home of two free cells).
@@ -69,35 +71,6 @@ def test_commands_that_walk_a_person_refuse_a_home_of_one_object_in_one_line(hom
         assert main([*argv, "--out", str(out)]) == 2, command
         one_line(capsys, one, "field 'objects'", "1 object(s): a trajectory needs at least 2 objects")
         assert not out.exists(), command
-
-
-def _scenario(name: str, person, robot) -> dict:
-    h = home(name)
-    return h | {"human": {"cell": person, "theta": 0.0, "speed": 0.5, "last_object": 0}, "robot": {"cell": robot}}
-
-
-def test_plan_on_every_home_says_what_it_cannot_serve(homes, tmp_path):
-    """The person in the room without objects: invalid, with its reason; the robot
-    there: a valid plan that says the robot can reach no cell that helps (it stays)."""
-    scenarios = [
-        _scenario("components", [2, 2], [1, 3]),
-        _scenario("components", [1, 6], [1, 3]),  # the person in the room without objects
-        _scenario("components", [2, 2], [1, 6]),  # the robot there
-        _scenario("components", [2, 2], [1, 9]),  # the robot on the walled-in cell
-        _scenario("tiny", [1, 1], [1, 2]),
-        _scenario("one", [1, 3], [2, 3]),
-    ]
-    path, out = tmp_path / "scenarios.json", tmp_path / "plans.json"
-    path.write_text(json.dumps({"scenarios": scenarios}))
-    assert main(["plan", str(path), "--out", str(out), "--quiet"]) == 0
-    res = json.loads(out.read_text())["results"]
-    assert [r["valid"] for r in res] == [True, False, True, True, True, True]
-    assert res[1]["reason"] == "no object is reachable from the person's cell"
-    for r, robot in ((res[2], [1, 6]), (res[3], [1, 9])):
-        assert r["target"] == robot and r["utility_max"] == 0.0
-        assert "no object" in r["note"] and "stays" in r["note"], r
-    assert all("note" not in r for i, r in enumerate(res) if i not in (2, 3))
-    assert res[0]["utility_max"] > 0 and res[4]["target"] in ([1, 1], [1, 2]) and res[5]["utility_max"] > 0
 
 
 @pytest.mark.parametrize("name", list(HOMES))

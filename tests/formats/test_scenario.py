@@ -143,6 +143,11 @@ CASES = {
     ),
     "unreachable": scenario_json(SPLIT, 0.25, [("bed", (1, 5)), ("cup", (1, 4))], (1, 1), 0.0, 0.5),
     "no_objects": scenario_json(SPLIT, 0.25, [], (1, 1), 0.0, 0.5),
+    # homes evaluate accepts (tests/evaluation/test_homes.py): the robot in the room without objects
+    "robot_cut_off": scenario_json(SPLIT, 0.25, [("bed", (1, 5)), ("cup", (1, 4))], (1, 4), 0.0, 0.5,
+                                   robot={"cell": [1, 1]}),  # fmt: skip
+    "one_object": scenario_json(SPLIT, 0.25, [("bed", (1, 5))], (1, 4), 0.0, 0.5, robot={"cell": [1, 5]}),
+    "two_cells": scenario_json(["####", "#..#", "####"], 0.25, [("bed", (1, 1)), ("cup", (1, 2))], (1, 1), 0.0, 0.5),
 }
 # the scenarios of tests/data/scenarios_map_file.json, appended to the same file
 MAP_FILE_CASES = ("movingai", "ring")
@@ -237,6 +242,19 @@ def test_invalid_scenarios_have_reasons(planned):
         assert r["belief"] is None and r["w"] is None and r["target"] is None and r["utility_max"] is None
     assert planned["robot_near"]["valid"] is True  # a blocked robot cell within reach is snapped
     assert_results_equal(planned["robot_near"], planned["robot_moved"])
+
+
+def test_a_robot_cut_off_from_the_objects_stays_and_the_plan_says_so(planned):
+    """The robot in a room no object is in: the planner keeps to the robot's part of
+    the free space, where nothing helps, so it stays; the result says so in a note
+    rather than a silent target of utility 0. A home of one object, or of two free
+    cells, plans as any other."""
+    r = planned["robot_cut_off"]
+    assert r["valid"] is True and r["target"] == [1, 1] and r["utility_max"] == 0.0
+    assert r["note"] == "no object is reachable from the robot's cell [1, 1]: no cell it can reach helps, so it stays"
+    assert all("note" not in res for name, res in planned.items() if name != "robot_cut_off")
+    assert planned["one_object"]["valid"] and planned["one_object"]["utility_max"] > 0
+    assert planned["two_cells"]["valid"] and planned["two_cells"]["target"] in ([1, 1], [1, 2])
 
 
 # --------------------------------------------------------------------------- bad input
