@@ -61,7 +61,7 @@ def add_parser(subparsers):
         type=positive_int,
         default=MAX_ROWS,
         metavar="N",
-        help=f"refuse a log of more than N lines before reading it (default {MAX_ROWS:,})",
+        help=f"refuse a log of more than N lines after its first before parsing it (default {MAX_ROWS:,})",
     )
     p.add_argument("--quiet", action="store_true", help="no summary on stderr")
     p.set_defaults(func=run)

@@ -79,7 +79,7 @@ def add_parser(subparsers):
         "--name",
         help="the environment's name (default: the objects file's name, else the map file's stem; map to environment only)",
     )
-    cli_args.add_max_pixels(p, "the map's image")
+    cli_args.add_max_pixels(p, "the map's image (map to environment)")
     cli_args.add_max_objects(p, "objects of --objects")
     p.add_argument("--quiet", action="store_true", help="no report on stderr")
     p.set_defaults(func=run)
