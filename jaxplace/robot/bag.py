@@ -36,12 +36,13 @@ topic of a type that cannot be read, a message that cannot be deserialized) rais
 from __future__ import annotations
 
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from importlib import resources
 from pathlib import Path
 from typing import NamedTuple
 
 from jaxplace.base.errors import InputError
+from jaxplace.formats import yamlio
 from jaxplace.robot import ros_messages as rm
 from jaxplace.robot.replay import FOLLOWED, Goal, Recording, RobotPose, TrackMessage, sort_recording
 from jaxplace.robot.track import Interaction
@@ -56,6 +57,13 @@ BAG_VERSION = 9
 ROLES = {"tracks": tuple(rm.TRACK_TYPES), "events": rm.EVENT_TYPES, "robot": rm.POSE_TYPES}
 #: The flag that names each role's topic (for error messages).
 ROLE_FLAGS = {"tracks": "--tracks", "events": "--events", "robot": "--robot"}
+
+
+#: Largest ``metadata.yaml`` read (bytes): a bag of thousands of topics writes tens of KB.
+MAX_METADATA_BYTES = 1024 * 1024
+#: Memory a message read from a bag keeps (bytes): about 440 measured for a track message of
+#: one person (``experiments/converter_memory.py``), rounded up.
+BYTES_PER_MESSAGE = 1024
 
 
 class Topic(NamedTuple):
@@ -139,6 +147,11 @@ def open_reader(path):
         raise InputError(f"not a ROS 2 bag: a ROS 2 bag is a folder holding metadata.yaml{hint}", file=name)
     if not (p / "metadata.yaml").is_file():
         raise InputError("not a ROS 2 bag: the folder holds no metadata.yaml", file=name)
+    # the package's YAML reader first (a regular file of at most MAX_METADATA_BYTES, no
+    # aliases, no key twice): rosbags parses it with a loader that expands aliases
+    meta = yamlio.read_yaml(p / "metadata.yaml", max_bytes=MAX_METADATA_BYTES)
+    if not isinstance(meta, dict) or "rosbag2_bagfile_information" not in meta:
+        raise InputError("not a ROS 2 bag: no rosbag2_bagfile_information", file=str(p / "metadata.yaml"))
     try:
         return Reader(p)
     except ReaderError as e:
@@ -235,12 +248,16 @@ def read_bag(
     robot: str | None = None,
     transform: rm.Transform2D | Sequence[float] | None = None,
     object_names: Sequence[str] = (),
+    before_reading: Callable[[dict[str, int]], None] | None = None,
 ) -> BagRecording:
     """The recording of a bag (module doc). ``tracks``, ``events``, ``robot``: topic
     names (``None``: found by type; ``""``: none); ``transform``: the pose
     ``(x, y, yaw)`` of the bag's other frame in ``map``; ``object_names``: the
     environment's object names (how an event's text is read,
-    ``ros_messages.event_object``). Events name no person (``replay.FOLLOWED``)."""
+    ``ros_messages.event_object``). Events name no person (``replay.FOLLOWED``).
+    ``before_reading({role: messages})``: called with the chosen topics' message
+    counts from the bag's metadata before any message is read (it sizes the work and
+    may refuse it: ``jaxplace replay --max-messages``)."""
     name = str(path)
     if transform is not None and not isinstance(transform, rm.Transform2D):
         transform = rm.Transform2D(*(float(v) for v in transform))
@@ -253,6 +270,8 @@ def read_bag(
         topics = reader.topics
         chosen = {role: _pick(role, asked, topics, name) for role, asked in (("tracks", tracks), ("events", events), ("robot", robot))}
         chosen = {role: t for role, t in chosen.items() if t is not None}
+        if before_reading is not None:
+            before_reading({role: int(topics[t].msgcount) for role, t in chosen.items()})
         conns = {role: [c for c in reader.connections if c.topic == t] for role, t in chosen.items()}
         try:
             store = typestore(_definitions([c for cs in conns.values() for c in cs]))
@@ -364,6 +383,8 @@ def read_goals(path, topic: str = DEFAULT_GOAL_TOPIC) -> list[tuple[int, int, st
 
 
 __all__ = [
+    "BYTES_PER_MESSAGE",
+    "MAX_METADATA_BYTES",
     "BAG_VERSION",
     "DEFAULT_GOAL_TOPIC",
     "GOAL_BAG_FILES",
