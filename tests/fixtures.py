@@ -179,3 +179,14 @@ def world():
     """The corridor and the flat (with waypoints) in one world: built once per test
     process, read by every test that takes it (JAX arrays: nothing can change it)."""
     return build_world(envs_with_waypoints())[0]
+
+
+def one_line_error(capsys, *words) -> str:
+    """The one line a refused command printed to stderr (``jaxplace: error: ...``, no
+    traceback), holding each of ``words``."""
+    err = capsys.readouterr().err
+    lines = err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("jaxplace: error: ") and "Traceback" not in err, err
+    for w in words:
+        assert w in lines[0], (w, lines[0])
+    return lines[0]

@@ -22,6 +22,7 @@ import numpy as np
 import pytest
 
 from jaxplace.cli import main
+from tests.fixtures import one_line_error
 
 HOMES = {
     "components": {
@@ -48,13 +49,6 @@ def homes(tmp_path) -> dict[str, Path]:
     return out
 
 
-def one_line(capsys, *words) -> str:
-    err = capsys.readouterr().err
-    lines = err.splitlines()
-    assert len(lines) == 1 and lines[0].startswith("jaxplace: error: ") and "Traceback" not in err, err
-    for w in words:
-        assert w in lines[0], (w, lines[0])
-    return lines[0]
 
 
 def test_commands_that_walk_a_person_refuse_a_home_of_one_object_in_one_line(homes, tmp_path, capsys):
@@ -69,7 +63,7 @@ def test_commands_that_walk_a_person_refuse_a_home_of_one_object_in_one_line(hom
     for command, argv in argvs.items():
         out = tmp_path / f"out_{command}"
         assert main([*argv, "--out", str(out)]) == 2, command
-        one_line(capsys, one, "field 'objects'", "1 object(s): a trajectory needs at least 2 objects")
+        one_line_error(capsys, one, "field 'objects'", "1 object(s): a trajectory needs at least 2 objects")
         assert not out.exists(), command
 
 
@@ -92,4 +86,4 @@ def test_convert_map_there_and_back_and_convert_log_on_every_home(name, homes, t
         assert rc == 0 and len(json.loads(traj.read_text())["trajectories"]) == 1
     else:
         assert rc == 2 and not traj.exists()
-        one_line(capsys, str(log), "no trajectory of at least 2 objects")
+        one_line_error(capsys, str(log), "no trajectory of at least 2 objects")

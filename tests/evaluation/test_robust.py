@@ -25,7 +25,7 @@ from jaxplace.cli import args as cli_args
 from jaxplace.cli import main
 from jaxplace.evaluation import planning
 from jaxplace.formats import scenario as scenario_mod
-from tests.fixtures import ROOT
+from tests.fixtures import ROOT, one_line_error
 
 GOOD = {
     "resolution": 0.25,
@@ -48,13 +48,6 @@ def with_raw(doc: dict, path: list, raw: str) -> str:
     return json.dumps(doc).replace('"@@RAW@@"', raw)
 
 
-def one_line_error(capsys, *words):
-    err = capsys.readouterr().err
-    lines = err.splitlines()
-    assert len(lines) == 1 and lines[0].startswith("jaxplace: error: ") and "Traceback" not in err, err
-    for w in words:
-        assert w in lines[0], (w, lines[0])
-    return lines[0]
 
 
 # --------------------------------------------------------------------------- jaxplace plan

@@ -20,25 +20,18 @@ import pytest
 import yaml
 
 from jaxplace.cli import main
-from tests.fixtures import ROOT, corridor_env
+from tests.fixtures import ROOT, corridor_env, one_line_error
 
 ONE_GIB = 1024**3
 
 
-def one_line(capsys, *words) -> str:
-    err = capsys.readouterr().err
-    lines = err.splitlines()
-    assert len(lines) == 1 and lines[0].startswith("jaxplace: error: ") and "Traceback" not in err, err
-    for w in words:
-        assert w in lines[0], (w, lines[0])
-    return lines[0]
 
 
 def refused(argv, capsys, *words) -> str:
     t0 = time.perf_counter()
     assert main(argv) == 2
     assert time.perf_counter() - t0 < 5
-    return one_line(capsys, *words)
+    return one_line_error(capsys, *words)
 
 
 def memory(monkeypatch, n: float) -> None:
@@ -216,7 +209,7 @@ def test_json_and_csv_inputs_are_sized_against_memory_before_parsing(tmp_path, c
     for path in (traj_json, traj_csv):
         argv = ["evaluate", "--envs", str(env), "--trajectories", str(path), "--quiet", "--out", str(tmp_path / "out")]
         assert main(argv) == 2
-        one_line(capsys, str(path), "of memory", "available")
+        one_line_error(capsys, str(path), "of memory", "available")
     assert not (tmp_path / "out").exists()
 
 
