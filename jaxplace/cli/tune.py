@@ -38,8 +38,10 @@ from jaxplace.evaluation.tune import (
     DEFAULT_TEST_TRAJECTORIES,
     DEFAULT_TRAJECTORIES,
     GENERATED_HOMES,
+    METHODS,
     NEXT_METHODS,
     OBJECTIVES,
+    SearchSettings,
 )
 
 DEFAULT_OUT = "tuned"
@@ -126,6 +128,44 @@ def add_parser(subparsers):
         default=0.01,
         help="decision: weight of the mean squared logit distance to the counted model (default 0.01)",
     )
+    p.add_argument(
+        "--method",
+        choices=METHODS,
+        default="gradient",
+        help="how to fit: gradient (the relaxed planner's surrogate, optax; the default), or a black-box search "
+        "scoring every candidate by the exact closed loop on the training split, selected on validation "
+        "(docs/tuning.md): random (random search from the box of BENCHMARKS section 6) or cmaes (CMA-ES, evosax: "
+        "the 'blackbox' extra; separable with --next decision); no checkpoint",
+    )
+    search = SearchSettings()
+    p.add_argument(
+        "--population",
+        type=positive_int,
+        default=None,
+        metavar="P",
+        help=f"--method random|cmaes: candidates per generation, one batched closed loop (default {search.population})",
+    )
+    p.add_argument(
+        "--budget-evaluations",
+        type=positive_int,
+        default=None,
+        metavar="N",
+        help="--method random|cmaes: at most N exact trajectory evaluations, training and validation "
+        f"(default {search.evaluations:,} unless --budget-seconds is given)",
+    )
+    p.add_argument(
+        "--budget-seconds",
+        type=positive,
+        default=None,
+        metavar="S",
+        help="--method random|cmaes: no generation started after S seconds of searching (default: no limit)",
+    )
+    p.add_argument(
+        "--sigma",
+        type=positive,
+        default=None,
+        help=f"--method cmaes: initial step size in the unconstrained coordinates (default {search.sigma:g})",
+    )
     cli_args.add_dynamics(p, " of the exact closed-loop checks and Table I (the surrogate's soft robot is the same for both)")
     cli_args.add_devices(p, "the training and validation data (data-parallel gradients)")
     cli_args.add_out(p, DEFAULT_OUT)
@@ -163,6 +203,28 @@ def config_of(args):
         next=args.next,
         next_strength=args.next_strength,
         next_penalty=args.next_penalty,
+        method=args.method,
+        search=search_settings(args),
+    )
+
+
+#: The flags of a black-box search (``--method random|cmaes``), by their ``args`` name.
+SEARCH_FLAGS = {"population": "--population", "budget_evaluations": "--budget-evaluations",
+                "budget_seconds": "--budget-seconds", "sigma": "--sigma"}  # fmt: skip
+
+
+def search_settings(args):
+    """The ``SearchSettings`` of parsed arguments (a budget of seconds alone has no
+    limit of evaluations)."""
+    base = SearchSettings()
+    evaluations = args.budget_evaluations
+    if evaluations is None and args.budget_seconds is None:
+        evaluations = base.evaluations
+    return base._replace(
+        population=base.population if args.population is None else args.population,
+        evaluations=evaluations,
+        seconds=args.budget_seconds,
+        sigma=base.sigma if args.sigma is None else args.sigma,
     )
 
 
@@ -175,6 +237,13 @@ def run(args) -> int:
     config = config_of(args)
     if args.resume and config.next == "best":
         raise UsageError("--next best fits three times and keeps no checkpoint: it cannot --resume")
+    if args.resume and config.method != "gradient":
+        raise UsageError(f"--method {config.method} keeps no checkpoint: it cannot --resume")
+    given = [flag for name, flag in SEARCH_FLAGS.items() if getattr(args, name) is not None]
+    if config.method == "gradient" and given:
+        raise UsageError(f"{given[0]} is for --method random|cmaes (a black-box search), not --method gradient")
+    if args.sigma is not None and config.method != "cmaes":
+        raise UsageError(f"--sigma is CMA-ES's step size: --method cmaes, not --method {config.method}")
     with output_lock(args.out):  # one run writes OUT and its checkpoint at a time
         return _run(args, config)
 
@@ -209,11 +278,13 @@ def _run(args, config) -> int:
         from tqdm import tqdm
 
         def progress(step, train, val):
+            if not bars and config.method != "gradient":  # a search: generations until the budget is spent
+                bars.append(tqdm(desc=f"{config.method} search", unit="generation", file=sys.stderr))
             if not bars:  # made at the first step, after the setup's messages
                 done = 0 if resume is None else resume.step  # a resumed fit starts after its checkpoint
                 bars.append(tqdm(total=config.fit.steps, initial=done, desc="tuning", unit="step", file=sys.stderr))
             bars[0].update(1)
-            post = {"train": f"{train:.4f}"}
+            post = {"train": f"{train:.4f}"} if math.isfinite(train) else {}
             if math.isfinite(val):
                 post["validation"] = f"{val:.4f}"
             bars[0].set_postfix(post, refresh=False)
@@ -226,7 +297,11 @@ def _run(args, config) -> int:
     finally:
         for b in bars:
             b.close()
-    files = output_files(res, loss_png(res.fit.history, res.fit.best_step))
+    if res.search is None:
+        png = loss_png(res.fit.history, res.fit.best_step)
+    else:
+        png = loss_png(res.fit.history, res.fit.best_step, f"jaxplace tune --method {config.method}", "generation")
+    files = output_files(res, png)
     write_folder(args.out, files, OUTPUT_FILES)
     if os.path.lexists(ckpt_path):
         os.remove(ckpt_path)  # the outputs are whole: the run is over
@@ -237,4 +312,4 @@ def _run(args, config) -> int:
     return 0
 
 
-__all__ = ["DEFAULT_OUT", "add_parser", "config_of", "run"]
+__all__ = ["DEFAULT_OUT", "SEARCH_FLAGS", "add_parser", "config_of", "run", "search_settings"]

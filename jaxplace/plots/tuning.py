@@ -21,8 +21,9 @@ def _plt():
     return plt
 
 
-def loss_figure(history, title: str = "jaxplace tune", best_step: int | None = None):
-    """Training and validation objective against the optimiser step (``tune.History``)."""
+def loss_figure(history, title: str = "jaxplace tune", best_step: int | None = None, xlabel: str = "optimiser step"):
+    """Training and validation objective against the optimiser step (``tune.History``;
+    a black-box search's generations, ``xlabel`` "generation")."""
     plt = _plt()
     step = np.asarray(history.step, float)
     train = np.asarray(history.train, float)
@@ -33,8 +34,8 @@ def loss_figure(history, title: str = "jaxplace tune", best_step: int | None = N
     ok = np.isfinite(val)
     ax.plot(step[ok], val[ok], "o-", ms=3, color="tab:red", label="validation")
     if best_step is not None:
-        ax.axvline(best_step, color="0.6", ls="--", lw=1, label=f"best (step {best_step})")
-    ax.set_xlabel("optimiser step")
+        ax.axvline(best_step, color="0.6", ls="--", lw=1, label=f"best ({xlabel.split()[-1]} {best_step})")
+    ax.set_xlabel(xlabel)
     ax.set_ylabel("objective")
     ax.legend(frameon=False)
     ax.set_title(title, fontsize=9)
@@ -70,9 +71,9 @@ def figure_png(fig, dpi: int = 120) -> bytes:
     return buf.getvalue()
 
 
-def loss_png(history, best_step: int | None = None, title: str = "jaxplace tune") -> bytes:
+def loss_png(history, best_step: int | None = None, title: str = "jaxplace tune", xlabel: str = "optimiser step") -> bytes:
     """``loss.png`` of ``jaxplace tune``."""
-    return figure_png(loss_figure(history, title, best_step))
+    return figure_png(loss_figure(history, title, best_step, xlabel))
 
 
 __all__ = ["figure_png", "loss_figure", "loss_png", "scatter_figure"]

@@ -22,8 +22,12 @@ and checks every result with the exact closed loop (``exact_metrics``).
   exact Table I; for the real home (``--trajectories real``, the MIT activity data) subject 1's
   first week, split by day into training and validation, and its second week for
   the exact Table I.
-* **Baseline** (``random_values``): the box random search draws from, at equal cost
-  (``experiments/tune_compare.py``).
+* **Black-box baselines** (``search``, ``--method random|cmaes``): random search
+  from the box ``RANDOM_BOX`` and CMA-ES (evosax) over the same coordinates, with the
+  next-object residual in the full space; every candidate scored by the exact closed
+  loop, a population as one batched program (``population``), selection on the
+  validation split, budgets in exact trajectory evaluations and seconds
+  (``experiments/bench_blackbox.py``).
 """
 
 from jaxplace.evaluation.surrogate import OBJECTIVES
@@ -45,6 +49,7 @@ from jaxplace.evaluation.tune.config import (
     week_splits,
 )
 from jaxplace.evaluation.tune.fit import Fit, FitSettings, FitState, History, fit
+from jaxplace.evaluation.tune.population import exact_objective, population_metrics
 from jaxplace.evaluation.tune.report import (
     OUTPUT_FILES,
     TUNED_LABEL,
@@ -52,21 +57,37 @@ from jaxplace.evaluation.tune.report import (
     history_csv,
     output_files,
     params_json,
+    search_csv,
+    search_record,
 )
 from jaxplace.evaluation.tune.run import TuneResult, exact_metrics, mean_metrics, tune
+from jaxplace.evaluation.tune.search import METHODS, Search, SearchHistory, SearchSettings, Space, search, space_of
 from jaxplace.evaluation.tune.space import (
     RANDOM_BOX,
     TUNED,
     decode,
     default_values,
     encode,
+    encode_array,
     host_values,
     protocol_with,
+    random_population,
     random_values,
     world_with_eps_d,
 )
 
 __all__ = [
+    "METHODS",
+    "Search",
+    "SearchHistory",
+    "SearchSettings",
+    "Space",
+    "encode_array",
+    "exact_objective",
+    "population_metrics",
+    "random_population",
+    "search",
+    "space_of",
     "DEFAULT_STEPS",
     "DEFAULT_TEST_TRAJECTORIES",
     "DEFAULT_TRAJECTORIES",
@@ -99,6 +120,8 @@ __all__ = [
     "mean_metrics",
     "output_files",
     "params_json",
+    "search_csv",
+    "search_record",
     "protocol_with",
     "random_values",
     "order_splits",

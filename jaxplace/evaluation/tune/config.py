@@ -12,6 +12,7 @@ from jaxplace.base.errors import InputError
 from jaxplace.core.params import Temperatures
 from jaxplace.evaluation.surrogate import OBJECTIVES, AssistanceSettings
 from jaxplace.evaluation.tune.fit import FitSettings
+from jaxplace.evaluation.tune.search import METHODS, SearchSettings
 from jaxplace.sim.policies import APPROACHES
 
 #: Defaults of ``jaxplace tune`` (sized so that it finishes within 10 minutes on a 2-core CPU).
@@ -67,6 +68,8 @@ class TuneConfig(NamedTuple):
     next: str = "none"  # the object-level next-object model (NEXT_METHODS): none (SPEC's T), counted, decision, best
     next_strength: float = 5.0  # pseudo-count of the counted model's backoff to SPEC's class-level rows
     next_penalty: float = 0.01  # decision: weight of the mean squared logit distance to the counted model
+    method: str = "gradient"  # METHODS: by gradient on the surrogate, or a black-box search (random, cmaes)
+    search: SearchSettings = SearchSettings()  # the black-box search's population, budget and step size
 
 
 class Split(NamedTuple):
@@ -224,6 +227,37 @@ def check_work(config: TuneConfig) -> None:
 NEXT_METHODS = ("none", "counted", "decision", "best")
 
 
+def check_method(config: TuneConfig) -> None:
+    """Refuse a method and the settings it cannot use (``InputError`` naming the flag)."""
+    if config.method not in METHODS:
+        raise InputError(f"unknown method {config.method!r} (known: {', '.join(METHODS)})", field="--method")
+    if config.method == "gradient":
+        return
+    ss = config.search
+    if config.next == "best":
+        raise InputError(
+            f"--next best chooses among gradient fits; --method {config.method} searches one space: give --next none, "
+            "counted or decision",
+            field="--next",
+        )
+    if config.objective != "assistance":
+        raise InputError(
+            f"--method {config.method} scores every candidate by the exact closed loop (time until assistance + "
+            "--travel-weight x travel): --objective is for --method gradient",
+            field="--objective",
+        )
+    if ss.evaluations is None and ss.seconds is None:
+        raise InputError("a black-box search needs a budget: --budget-evaluations or --budget-seconds", field="--method")
+    if int(ss.population) < 2:
+        raise InputError(f"population {ss.population}: at least 2", field="--population")
+    if ss.evaluations is not None and int(ss.evaluations) > MAX_EVALUATIONS:
+        raise InputError(f"{ss.evaluations:,} trajectory evaluations: at most {MAX_EVALUATIONS:,}", field="--budget-evaluations")
+
+
+#: Bound of a black-box search's budget in exact trajectory evaluations.
+MAX_EVALUATIONS = 100_000_000
+
+
 def check_config(config: TuneConfig):
     """The tuning and held-out environments, checked (``InputError`` before any work)."""
     from jaxplace import envs as builtin
@@ -239,6 +273,7 @@ def check_config(config: TuneConfig):
             field="--next",
         )
 
+    check_method(config)
     if config.objective not in OBJECTIVES:
         raise InputError(
             f"unknown objective {config.objective!r} (known: {', '.join(OBJECTIVES)})", field="--objective"
@@ -291,4 +326,4 @@ def check_config(config: TuneConfig):
     return env_list, list(zip(test_envs, test_labels))
 
 
-__all__ = ["DEFAULT_STEPS", "DEFAULT_TEST_TRAJECTORIES", "DEFAULT_TRAJECTORIES", "GENERATED_HOMES", "GENERATOR_SEED", "NEXT_METHODS", "TRAIN_DAYS", "MAX_STEPS", "MAX_HOMES", "Split", "TuneConfig", "check_config", "check_work", "home_bytes", "env_splits", "generated_homes", "order_splits", "subset", "week_splits"]
+__all__ = ["DEFAULT_STEPS", "DEFAULT_TEST_TRAJECTORIES", "DEFAULT_TRAJECTORIES", "GENERATED_HOMES", "GENERATOR_SEED", "NEXT_METHODS", "TRAIN_DAYS", "MAX_STEPS", "MAX_HOMES", "MAX_EVALUATIONS", "check_method", "Split", "TuneConfig", "check_config", "check_work", "home_bytes", "env_splits", "generated_homes", "order_splits", "subset", "week_splits"]

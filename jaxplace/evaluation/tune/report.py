@@ -147,6 +147,49 @@ def history_csv(h: History) -> str:
     return buf.getvalue()
 
 
+def search_record(config, found) -> dict:
+    """``report.json``'s ``search``: the black-box method, its budget, population, seed
+    and what it spent (``search.Search``)."""
+    ss = config.search
+    h = found.history
+    return {
+        "method": config.method,
+        "algorithm": found.algorithm,
+        "space": "eight parameters and the next-object residual" if config.next == "decision" else "eight parameters",
+        "dimensions": len(TUNED) + (int(np.asarray(found.fit.best["residual"]).size) if "residual" in found.fit.best else 0),
+        "population": int(ss.population),
+        "budget": {"trajectory_evaluations": ss.evaluations, "seconds": ss.seconds},
+        "sigma": ss.sigma,
+        "residual_scale": ss.residual_scale,
+        "seed": int(config.seed),
+        "generations": h.generation[-1],
+        "trajectory_evaluations": found.evaluations,
+        "stopped_by": found.stopped_by,
+        "best_generation": found.fit.best_step,
+        "best_validation_objective": h.validation[h.generation.index(found.fit.best_step)],
+        "seconds": round(found.fit.seconds, 3),
+        "first_generation_seconds": round(found.fit.compile_seconds, 3),
+        "seconds_at_generation": [round(x, 3) for x in h.seconds],
+        "selection": "the lowest exact validation objective of the start and each generation's best by training "
+        "objective (never the test data)",
+    }
+
+
+def search_csv(h) -> str:
+    """``history.csv`` of a black-box search (``search.SearchHistory``): per generation,
+    the exact trajectory evaluations so far, the best and mean training objective and the
+    validation objective of the generation's best (the wall time is in ``report.json``)."""
+    import csv
+    import io
+
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["generation", "evaluations", "train_best", "train_mean", "validation"])
+    for row in zip(h.generation, h.evaluations, h.train_best, h.train_mean, h.validation):
+        w.writerow(list(row[:2]) + ["" if not math.isfinite(x) else repr(float(x)) for x in row[2:]])
+    return buf.getvalue()
+
+
 #: The files ``jaxplace tune`` writes.
 OUTPUT_FILES = ("params.json", "history.csv", "loss.png", "report.json", "next_model.json")
 
@@ -162,7 +205,7 @@ def output_files(res, loss_png: bytes) -> dict[str, str | bytes]:
     report = json_safe({**res.record, "table1_markdown": res.table_markdown})
     files = {
         "params.json": params_json(res.values, None if res.next_model is None else NEXT_MODEL_FILE),
-        "history.csv": history_csv(res.fit.history),
+        "history.csv": history_csv(res.fit.history) if res.search is None else search_csv(res.search.history),
         "loss.png": loss_png,
         "report.json": json.dumps(report, indent=1, allow_nan=False) + "\n",
     }
@@ -175,4 +218,6 @@ __all__ = [
     "objective_record",
     "record",
     "NEXT_MODEL_FILE",
+    "search_csv",
+    "search_record",
     "table","OUTPUT_FILES", "TUNED_LABEL", "TUNED_NAME", "history_csv", "output_files", "params_json", "summary"]

@@ -76,6 +76,7 @@ class TuneResult(NamedTuple):
     record: dict  # report.json
     table_markdown: str  # the exact Table I on the held-out data
     next_model: dict | None = None  # the fitted next-object model's file (formats.next_model), if any
+    search: object = None  # search.Search of a black-box method (--method random|cmaes); None: gradient
 
 
 def counted_model(config: TuneConfig, data: TuneData):
@@ -257,6 +258,44 @@ def fit_method(method: str, config: TuneConfig, data: TuneData, st: TuneStreams,
     return fit(loss, st.inputs["train"], st.inputs["validation"], z0, config.fit, progress, **kw)
 
 
+def exact_scorer(config: TuneConfig, data: TuneData, counted) -> Callable[[dict, str], np.ndarray]:
+    """``score(z, split)``: the exact objective (``population.exact_objective``) of a
+    batch of candidates ``z`` (each ``TUNED`` key ``[P]``, and ``"residual"`` ``[P, K,
+    K]`` in the full space) on the ``"train"`` or ``"validation"`` split, one batched
+    exact closed loop (``population.population_metrics``). The model is the setup's,
+    with the counted one for ``--next counted`` and each candidate's residual for
+    ``--next decision``."""
+    from jaxplace.evaluation.tune.population import exact_objective, population_metrics
+
+    su, seed = data.setup, int(config.seed)
+    model = su.model._replace(next=counted) if config.next == "counted" else su.model
+    trajectories = {"train": data.train.trajectories, "validation": data.validation.trajectories}
+
+    def score(z: dict, split: str) -> np.ndarray:
+        values = decode({k: z[k] for k in z if k != "residual"})
+        m = population_metrics(
+            values, su.protocol, su.world, model, trajectories[split], seed, residual=z.get("residual"),
+            dynamics=data.dynamics, devices=config.devices,
+        )  # fmt: skip
+        return exact_objective(m, config.surrogate.travel_weight)
+
+    return score
+
+
+def search_method(config: TuneConfig, data: TuneData, counted, progress=None):
+    """A black-box search (``--method random|cmaes``, ``search.search``) of the eight
+    parameters, with the residual for ``--next decision`` (the full space), every
+    candidate scored by the exact closed loop; returns a ``search.Search``."""
+    from jaxplace.evaluation.tune.search import search, space_of
+
+    z0 = encode(default_values(float(data.setup.envs[0].resolution)))
+    base = counted.residual if config.next == "decision" else None
+    space = space_of(z0, base, config.search.residual_scale)
+    sizes = tuple(int(np.asarray(sp.trajectories.env).shape[0]) for sp in (data.train, data.validation))
+    score = exact_scorer(config, data, counted)
+    return search(config.method, score, space, sizes, config.search, int(config.seed), progress)
+
+
 def choose_method(config: TuneConfig, data: TuneData, fits: dict, counted, say) -> tuple[str, dict]:
     """The method whose tuned setting has the lowest exact validation objective (the
     exact closed loop's time until assistance plus ``travel_weight`` times the
@@ -294,7 +333,9 @@ def tune(
     validation)`` after each optimiser step; ``log(message)`` at each stage;
     ``checkpoint(state)`` after each validation step and ``resume`` (a state it was
     given by a run of the same ``config``) as in ``fit`` (``--next best`` fits three
-    times and keeps no checkpoint)."""
+    times and keeps no checkpoint). ``config.method`` ``random`` or ``cmaes``: a
+    black-box search instead of the gradient (``search_method``; no checkpoint),
+    ``progress(generation, train, validation)`` after each generation."""
     say = log or (lambda msg: None)
     t0 = time.perf_counter()
     data = prepare(config, say)
@@ -307,12 +348,23 @@ def tune(
     counted = None if config.next == "none" else counted_model(config, data)
     if resume is not None:
         say(f"resuming after step {resume.step}")
+    found = None  # the black-box search, if one ran
     if config.next == "best":  # each method fitted, the one best on the validation days kept
         fits = {}
         for method in BEST_OF:
             say(f"tuning with --next {method} ({config.objective}, at most {config.fit.steps} steps)")
             fits[method] = fit_method(method, config, data, st, counted, progress)
         chosen, choice = choose_method(config, data, fits, counted, say)
+    elif config.method != "gradient":  # a black-box search scored by the exact closed loop
+        ss = config.search
+        budget = ", ".join(
+            x for x in (f"{ss.evaluations:,} trajectory evaluations" if ss.evaluations is not None else "",
+                        f"{ss.seconds:g} s" if ss.seconds is not None else "") if x
+        )  # fmt: skip
+        say(f"searching (--method {config.method}, population {ss.population}, at most {budget})")
+        chosen, choice = config.next, None
+        found = search_method(config, data, counted, progress)
+        fits = {chosen: found.fit}
     else:
         say(f"tuning ({config.objective}, at most {config.fit.steps} steps)")
         chosen, choice = config.next, None
@@ -343,13 +395,21 @@ def tune(
         rec["next_model"] = {**how, "file": report.NEXT_MODEL_FILE}
     if choice is not None:
         rec["next_model_choice"] = choice
-    return TuneResult(tuned, defaults, result, rec, md, model_file)
+    rec["method"] = config.method
+    if found is not None:
+        rec["search"] = report.search_record(config, found)
+        gradient_only = ("steps", "learning_rate", "warmup", "clip", "eval_every", "patience")
+        rec["fit"] = {k: v for k, v in rec["fit"].items() if k not in gradient_only}
+        rec["fit"]["optimizer"] = found.algorithm  # its steps are the search's generations
+    return TuneResult(tuned, defaults, result, rec, md, model_file, found)
 
 
 __all__ = [
     "BEST_OF",
     "choose_method",
     "counted_model",
+    "exact_scorer",
+    "search_method",
     "fit_method",
     "with_next",
     "TuneData",

@@ -81,6 +81,33 @@ def random_values(rng: np.random.Generator) -> dict[str, float]:
     return out
 
 
+def random_population(rng: np.random.Generator, n: int) -> dict[str, np.ndarray]:
+    """``n`` random settings from ``RANDOM_BOX`` at once, ``[n]`` float64 per key (the
+    distribution of ``random_values``)."""
+    out = {}
+    for k, (lo, hi, how) in RANDOM_BOX.items():
+        out[k] = rng.uniform(lo, hi, n) if how == "lin" else np.exp(rng.uniform(math.log(lo), math.log(hi), n))
+    return out
+
+
+def encode_array(values: dict) -> dict[str, np.ndarray]:
+    """``encode`` for arrays of settings (numpy, float32): the unconstrained
+    coordinates a black-box search starts from or draws in."""
+    out = {}
+    for k, how in TUNED.items():
+        v = np.asarray(values[k], np.float64)
+        if how == "exp":
+            z = np.log(v)
+        elif how == "softplus":
+            v = np.maximum(v, 1e-6)
+            z = np.where(v < 20, v + np.log(-np.expm1(-np.minimum(v, 20.0))), v)
+        else:
+            q = np.clip(v / math.pi, 1e-6, 1 - 1e-6)
+            z = np.log(q / (1 - q))
+        out[k] = z.astype(np.float32)
+    return out
+
+
 def protocol_with(protocol: Protocol, values: dict) -> Protocol:
     """``protocol`` with a setting of the tuned parameters (host floats)."""
     v = host_values(values)
@@ -88,4 +115,16 @@ def protocol_with(protocol: Protocol, values: dict) -> Protocol:
     return protocol._replace(planner=planner, fields=protocol.fields._replace(eps_d=v["eps_d"]))
 
 
-__all__ = ["RANDOM_BOX", "TUNED", "decode", "default_values", "encode", "host_values", "protocol_with", "random_values", "world_with_eps_d"]
+__all__ = [
+    "RANDOM_BOX",
+    "TUNED",
+    "decode",
+    "default_values",
+    "encode",
+    "encode_array",
+    "host_values",
+    "protocol_with",
+    "random_population",
+    "random_values",
+    "world_with_eps_d",
+]

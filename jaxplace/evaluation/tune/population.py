@@ -1,0 +1,159 @@
+"""The exact closed loop of a population of settings as one batched program
+(``population_metrics``), and the exact objective of each (``exact_objective``).
+
+A black-box search (``tune.search``) scores every candidate setting of the tuned
+parameters, and in the full space the next-object model's residual, by the exact
+closed loop on the training trajectories. The candidates differ in dynamic leaves
+only: the planner's ``Params``, the utility's ``eps_d`` (the world's inverse distances,
+``world.with_eps_d``, computed inside the program) and the residual ``R`` of
+``core.next_object.NextObject``. So a population is ``vmap``-ed over candidates around
+``loop.simulate_worlds``, the trajectories shared by every candidate, and cut into calls
+by the batch runner (``base.batching``) as a sweep's combinations are
+(``sweep.run.layout``): one compiled program serves every generation of a search of
+fixed population size. Each candidate's metrics are those ``run.exact_metrics`` gives
+for its setting alone.
+
+Static: ``static`` (the loop's bounds), the policies, the dynamics backend, whether a
+residual is searched; dynamic: the candidates' values ``[P]`` and residuals ``[P, K, K]``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxplace.base import batching
+from jaxplace.base import devices as devices_mod
+from jaxplace.core.next_object import NextObject
+from jaxplace.core.params import Params
+from jaxplace.core.planner import Model
+from jaxplace.evaluation.sweep.run import layout
+from jaxplace.evaluation.tune.space import TUNED
+from jaxplace.sim import policies as policies_mod
+from jaxplace.sim.driver import check_trajectories, fitted_static, trajectory_arrays, trajectory_keys, with_host_metrics
+from jaxplace.sim.dynamics import KINEMATIC, Dynamics
+from jaxplace.sim.loop import simulate_worlds
+from jaxplace.sim.settings import Protocol
+from jaxplace.sim.world import World, with_eps_d
+
+#: (candidate, trajectory) pairs per compiled call by default.
+DEFAULT_CHUNK = 2048
+
+
+def _population_program(params, eps_d, residual, sim, model, world, trajs, *, static, policies, dynamics):
+    def one(p, e, r):
+        m = model if r is None else model._replace(next=NextObject(r))
+        return simulate_worlds(
+            p, sim, m, with_eps_d(world, e), trajs, None, static=static, policies=policies, dynamics=dynamics
+        )
+
+    return jax.vmap(one)(params, eps_d, residual)
+
+
+#: Every candidate of a block in one compiled call: ``(params [C], eps_d [C], residual
+#: [C, K, K] | None, sim, model, world [E, ...], trajectories [E, B, ...])`` ->
+#: ``loop.Result [C, E, B, A]``.
+simulate_population = jax.jit(_population_program, static_argnames=("static", "policies", "dynamics"))
+
+
+def stacked_params(protocol: Protocol, values: dict) -> tuple[Params, jnp.ndarray]:
+    """The planner's ``Params`` of every candidate (``[P]`` leaves: the tuned ones from
+    ``values``, the others ``protocol``'s) and their ``eps_d`` ``[P]``; ``values``: the
+    ``TUNED`` keys, each ``[P]`` (host or device floats)."""
+    p = int(np.asarray(values["eps_d"]).shape[0])
+    base = protocol.planner.as_arrays()
+    leaves = {
+        k: jnp.asarray(values[k], jnp.float32) if k in TUNED else jnp.broadcast_to(getattr(base, k), (p,))
+        for k in Params._fields
+    }
+    return Params(**leaves), jnp.asarray(values["eps_d"], jnp.float32)
+
+
+def population_metrics(
+    values: dict,
+    protocol: Protocol,
+    world: World,
+    model: Model,
+    trajectories,
+    seed: int,
+    *,
+    residual=None,
+    approaches: Sequence[str] = ("jaxplace",),
+    dynamics: Dynamics = KINEMATIC,
+    chunk: int = DEFAULT_CHUNK,
+    devices: int | None = None,
+):
+    """The exact closed loop of every candidate (module doc) on ``trajectories``:
+    ``sim.metrics`` of numpy arrays ``[P, N, A]``. ``values``: the ``TUNED`` keys, each
+    ``[P]``; ``residual``: ``[P, K, K]`` (the candidates' ``NextObject`` residuals, no
+    context terms) or None (``model`` as it is for every candidate)."""
+    params, eps_d = stacked_params(protocol, values)
+    n_cand = int(eps_d.shape[0])
+    res = None if residual is None else jnp.asarray(residual, jnp.float32)
+    static = fitted_static(protocol, world, trajectories)
+    sim = protocol.sim.as_arrays()
+    pol = policies_mod.lookup(tuple(approaches))
+    n_env = int(world.free.shape[0])
+    check_trajectories(trajectories, n_env, static.dt)
+    env = np.asarray(trajectories.env)
+    n = int(env.shape[0])
+    keys = trajectory_keys(seed, n)
+    present = np.unique(env)
+    groups = [np.flatnonzero(env == e) for e in present]
+    sub = world if len(present) == n_env else jax.tree_util.tree_map(lambda x: x[jnp.asarray(present)], world)
+    mesh = devices_mod.local_mesh(devices)
+    lay = layout(n_cand, [len(g) for g in groups], chunk)
+    if mesh.size > 1:
+        sim, model, sub = devices_mod.replicate((sim, model, sub), mesh)
+    traj_calls = batching.group_calls(groups, devices_mod.padded_size(lay.per_env, mesh))
+    placed = []  # each trajectory call's inputs [E, per_env, ...], shared by every block of candidates
+    for c in traj_calls:
+        trajs = trajectory_arrays(trajectories, c.index.reshape(-1), keys)
+        trajs = jax.tree_util.tree_map(lambda x, s=c.index.shape: x.reshape(s + x.shape[1:]), trajs)
+        placed.append(devices_mod.shard(trajs, mesh, axis=1) if mesh.size > 1 else trajs)
+    blocks = batching.chunk_calls(np.arange(n_cand), lay.per_call, fill="last")
+    calls = [c._replace(tag=(b, t)) for b in blocks for t, c in enumerate(traj_calls)]
+
+    def step(call, _):
+        block, t = call.tag
+        take = jnp.asarray(block.index)
+        pick = lambda x: None if x is None else x[take]  # noqa: E731
+        p_blk = jax.tree_util.tree_map(lambda x: x[take], params)
+        return simulate_population(
+            p_blk, eps_d[take], pick(res), sim, model, sub, placed[t], static=static, policies=pol, dynamics=dynamics
+        )
+
+    full = block_out = None  # metrics [P, N, A]; those of the block in flight [len(block), N, A]
+    for call, r in batching.dispatch(calls, step, ahead=1):
+        block, t = call.tag
+        r = with_host_metrics(r, static.dt)
+        if np.any(r.short):
+            raise RuntimeError("a motion loop ran out of iterations: SimStatic's bounds are too small for these inputs")
+        real = jax.tree_util.tree_map(lambda x, k=block.count: x[:k], r.metrics)  # [len(block), E, per_env, A]
+        block_out = batching.scatter(block_out, call, real, n, axis=1)
+        if t == len(traj_calls) - 1:
+            if full is None:
+                full = jax.tree_util.tree_map(lambda x: np.empty((n_cand,) + x.shape[1:], x.dtype), block_out)
+            jax.tree_util.tree_map(lambda o, x, i=block.items: o.__setitem__(i, x), full, block_out)
+            block_out = None
+    return full
+
+
+def exact_objective(metrics, travel_weight: float, a: int = 0) -> np.ndarray:
+    """The exact objective of every candidate ``[P]`` (float64): mean time until
+    assistance over the trajectories with a call plus ``travel_weight`` times the mean
+    distance travelled, of approach ``a`` (``run.mean_metrics``'s means, per row)."""
+    tta = np.asarray(metrics.time_to_assist_s)[..., a]
+    travel = np.asarray(metrics.distance_travelled_m)[..., a]
+    missing = np.isnan(tta)  # as np.nanmean counts them
+    total = np.where(missing, 0.0, tta).sum(axis=-1)
+    # np.nanmean's rounding: the float64 quotient of the float32 sum, stored as float32
+    mean_tta = (total / np.maximum((~missing).sum(axis=-1), 1)).astype(tta.dtype).astype(np.float64)
+    mean_tta = np.where(np.isfinite(tta).any(axis=-1), mean_tta, np.nan)
+    return mean_tta + float(travel_weight) * travel.mean(axis=-1).astype(np.float64)
+
+
+__all__ = ["DEFAULT_CHUNK", "exact_objective", "population_metrics", "simulate_population", "stacked_params"]
