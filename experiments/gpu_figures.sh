@@ -9,9 +9,10 @@
 # Every benchmark writes its JSON (with the machine record: device, host, versions,
 # load average) into OUT_DIR and its log beside it as log_<name>.txt; a benchmark that
 # fails or runs out of time leaves the others' files in place (bench_mjx, bench_tune
-# and bench_cache also keep their finished parts). At most about 18 minutes in all;
-# ONLY="evaluate loop sweep", ONLY="tune plain physics" and ONLY=cache (names below)
-# split it into three calls of a lent machine that stops a command after 10 minutes.
+# and bench_cache also keep their finished parts; bench_blackbox its finished spaces).
+# At most about 28 minutes in all; ONLY="evaluate loop sweep", ONLY="tune plain physics",
+# ONLY=cache and ONLY=blackbox (names below) split it into four calls of a lent machine
+# that stops a command after 10 minutes.
 #
 #   loop      issue "MJX robots": closed loop, MJX against kinematic robots (section 5)
 #   sweep     section 4: 16 combinations vmapped against one after another, 8 homes
@@ -23,13 +24,16 @@
 #             of fields by kind of map, planner states/s on a shared map; section 2)
 #   cache     issue 25 item 4: evaluate --trajectories 60, a first and a second run with
 #             the compilation cache against --no-cache (section 10; OUT_DIR/cache_gpu/)
+#   blackbox  issue 24 item 3: exact validation objective against cost, gradient against
+#             CMA-ES and random search, eight parameters and full space, MIT subject 1
+#             (section 11; needs evosax: pip install -e ".[blackbox]"); alone, ONLY=blackbox
 set -uo pipefail
 out=${1:-experiments/results}
 mkdir -p "$out"
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader || true
 python3 -c "import jax; print('jax', jax.__version__, jax.devices())"
 
-only=" ${ONLY:-evaluate loop sweep tune plain physics cache core} "
+only=" ${ONLY:-evaluate loop sweep tune plain physics cache core blackbox} "
 
 run() {
     local limit=$1 name=$2
@@ -56,3 +60,4 @@ run 100 physics python3 experiments/bench_mjx.py --skip loop --batches 1024,8192
 run 300 cache python3 experiments/bench_cache.py --trajectories 60 --rounds 3 --max-time 240 \
     --out "$out/cache_gpu"
 run 150 core python3 experiments/bench_geodesic.py --skip fields --out "$out/bench_geodesic_gpu_core.json"
+run 560 blackbox python3 experiments/bench_blackbox.py --population 32 --out "$out/bench_blackbox_gpu.json"

@@ -176,6 +176,13 @@ def small(argv: tuple[str, ...]) -> list[str]:
     elif cmd == "tune":
         # 100 optimiser steps (the default) or 150 take minutes: 2 show the whole path
         _set(argv, "--steps", "2")
+        if _flag(argv, "--method") in ("random", "cmaes"):
+            # a search of minutes: 2 candidates and one generation on the MIT home (its start
+            # on the 33 validation trajectories, then 2 x 70 training and 33 validation)
+            if "--budget-seconds" in argv:
+                del argv[argv.index("--budget-seconds") : argv.index("--budget-seconds") + 2]
+            _set(argv, "--population", "2")
+            _set(argv, "--budget-evaluations", "206")
         if "--envs" not in argv and _flag(argv, "--trajectories") != "real":
             # 6 generated homes (96 trajectories) to tune on, Table I with 128: 3 homes
             # (the fewest that hold every class), 6 and 8 trajectories

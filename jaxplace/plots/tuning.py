@@ -62,6 +62,44 @@ def scatter_figure(surrogate, exact, title: str, xlabel: str, ylabel: str, highl
     return fig
 
 
+#: How each method is drawn in ``learning_curves_figure``.
+METHOD_STYLE = {
+    "gradient": ("gradient (surrogate)", "tab:blue"),
+    "cmaes": ("CMA-ES (exact)", "tab:red"),
+    "random": ("random search (exact)", "tab:green"),
+}
+
+
+def learning_curves_figure(record: dict, cost: str = "seconds"):
+    """The exact validation objective of each method's incumbent against its cost, one
+    panel per space (``experiments/bench_blackbox.py``'s record: ``spaces[space][method]
+    ["curve"]``, points with ``cost`` and the validation objective of the incumbent);
+    the start's objective dotted."""
+    plt = _plt()
+    spaces = list(record["spaces"])
+    fig, axes = plt.subplots(1, len(spaces), figsize=(5.0 * len(spaces), 3.6), dpi=120, squeeze=False)
+    titles = {"eight": "the eight parameters", "full": "the eight and the next-object residual"}
+    for ax, space in zip(axes[0], spaces):
+        res = record["spaces"][space]
+        for method, (label, color) in METHOD_STYLE.items():
+            if method not in res:
+                continue
+            pts = res[method]["curve"]
+            key = "incumbent" if method != "gradient" else "validation"
+            x = [p[cost] for p in pts]
+            y = [p[key] for p in pts]
+            ax.step(x, y, where="post", color=color, label=label)
+            ax.plot(x, y, "o", ms=3, color=color)
+        if "start_validation" in res:
+            ax.axhline(res["start_validation"], color="0.6", ls=":", lw=1, label="start")
+        ax.set_xlabel("wall time [s]" if cost == "seconds" else "exact trajectory evaluations")
+        ax.set_ylabel("exact validation objective [s]")
+        ax.set_title(titles.get(space, space), fontsize=9)
+        ax.legend(frameon=False, fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
 def figure_png(fig, dpi: int = 120) -> bytes:
     """A figure as PNG bytes (and closed)."""
     plt = _plt()
@@ -76,4 +114,4 @@ def loss_png(history, best_step: int | None = None, title: str = "jaxplace tune"
     return figure_png(loss_figure(history, title, best_step, xlabel))
 
 
-__all__ = ["figure_png", "loss_figure", "loss_png", "scatter_figure"]
+__all__ = ["METHOD_STYLE", "figure_png", "learning_curves_figure", "loss_figure", "loss_png", "scatter_figure"]

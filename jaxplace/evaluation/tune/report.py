@@ -48,14 +48,15 @@ def objective_record(o) -> dict:
 
 def record(config, data, st, defaults: dict, tuned: dict, result, objectives: dict, exact_val: dict, table_, names, timing) -> dict:
     """``report.json`` (without its Markdown table): every setting and seed, the
-    splits, the fit, the objectives and the exact closed-loop metrics."""
+    splits, the fit, the objectives and the exact closed-loop metrics. ``st`` and
+    ``objectives`` are None for a black-box search (no surrogate: its keys are null)."""
     from jaxplace.base import devices
     from jaxplace.evaluation import provenance
     from jaxplace.evaluation.tune.config import GENERATOR_SEED
 
     su, su_test, seed = data.setup, data.test, int(config.seed)
     real = config.trajectories == "real"
-    ss = st.streams
+    ss = None if st is None else st.streams  # None: a black-box search, which builds no surrogate
     moved = {
         k: {"default": defaults[k], "tuned": tuned[k], "ratio": tuned[k] / defaults[k] if defaults[k] else None}
         for k in TUNED
@@ -78,8 +79,8 @@ def record(config, data, st, defaults: dict, tuned: dict, result, objectives: di
             sp.name: {
                 "environments": list(sp.envs),
                 "trajectories": int(np.asarray(sp.trajectories.env).shape[0]),
-                "calls": int(ss[sp.name].calls.sum()),
-                "planner_updates": int(np.asarray(ss[sp.name].stream.active).sum()),
+                "calls": None if ss is None else int(ss[sp.name].calls.sum()),
+                "planner_updates": None if ss is None else int(np.asarray(ss[sp.name].stream.active).sum()),
                 "description": sp.description,
             }
             for sp in (data.train, data.validation)
@@ -106,9 +107,9 @@ def record(config, data, st, defaults: dict, tuned: dict, result, objectives: di
         },
         "temperatures": config.temps._asdict(),
         "surrogate_settings": config.surrogate._asdict(),
-        "embedding": {n: [e._asdict() for e in v.embedding] for n, v in ss.items()},
-        "candidates_padded": st.candidates,
-        "lanes": st.lanes,
+        "embedding": None if ss is None else {n: [e._asdict() for e in v.embedding] for n, v in ss.items()},
+        "candidates_padded": None if st is None else st.candidates,
+        "lanes": None if st is None else st.lanes,
         "dynamics": config.dynamics,
         "settings": su.protocol.to_dict(),
         "objectives": objectives,

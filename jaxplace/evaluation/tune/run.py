@@ -341,7 +341,7 @@ def tune(
     data = prepare(config, say)
     timing = {"setup": round(time.perf_counter() - t0, 3)}
     t1 = time.perf_counter()
-    st = streams(config, data, say)
+    st = streams(config, data, say) if config.method == "gradient" else None  # a search never uses the surrogate
     timing["streams"] = round(time.perf_counter() - t1, 3)
     n_max = data.setup.protocol.static.n_max
     defaults = default_values(float(data.setup.envs[0].resolution))
@@ -374,9 +374,10 @@ def tune(
     timing["fit"] = round(sum(f.seconds for f in fits.values()), 3)
     tuned_next = with_next({}, result.best, None if chosen == "none" else counted).get("next")
     tuned_model = None if tuned_next is None else data.setup.model._replace(next=tuned_next)
-    objs = objectives(
-        {"default": defaults, "tuned": tuned if tuned_next is None else {**tuned, "next": tuned_next}}, st.inputs, n_max
-    )
+    objs = None
+    if st is not None:  # the surrogate's objectives at both settings
+        tuned_vals = tuned if tuned_next is None else {**tuned, "next": tuned_next}
+        objs = objectives({"default": defaults, "tuned": tuned_vals}, st.inputs, n_max)
     t2 = time.perf_counter()
     exact_val, table, names = exact_checks(config, data, defaults, tuned, say, tuned_model)
     timing["exact"] = round(time.perf_counter() - t2, 3)
