@@ -76,6 +76,7 @@ class TuneResult(NamedTuple):
     record: dict  # report.json
     table_markdown: str  # the exact Table I on the held-out data
     next_model: dict | None = None  # the fitted next-object model's file (formats.next_model), if any
+    search: object = None  # search.Search of a black-box method (--method random|cmaes); None: gradient
 
 
 def counted_model(config: TuneConfig, data: TuneData, padded: bool = True):
@@ -273,6 +274,45 @@ def fit_method(method: str, config: TuneConfig, data: TuneData, st: TuneStreams,
     return fit(loss, st.inputs["train"], st.inputs["validation"], z0, config.fit, progress, **kw)
 
 
+def exact_scorer(config: TuneConfig, data: TuneData, models: dict) -> Callable[[dict, str], np.ndarray]:
+    """``score(z, split)``: the exact objective (``population.exact_objective``) of a
+    batch of candidates ``z`` (each ``TUNED`` key ``[P]``, and ``"residual"`` ``[P, K,
+    K]`` in the full space) on the ``"train"`` or ``"validation"`` split, one batched
+    exact closed loop (``population.population_metrics``). The model is the setup's,
+    with the fixed one of ``--next counted|predicted`` (``models``, as ``next_models``
+    gives them) and each candidate's residual for ``--next decision``."""
+    from jaxplace.evaluation.tune.population import exact_objective, population_metrics
+
+    su, seed = data.setup, int(config.seed)
+    fixed = models.get(config.next) if config.next in ("counted", "predicted") else None
+    model = su.model if fixed is None else su.model._replace(next=fixed)
+    trajectories = {"train": data.train.trajectories, "validation": data.validation.trajectories}
+
+    def score(z: dict, split: str) -> np.ndarray:
+        values = decode({k: z[k] for k in z if k != "residual"})
+        m = population_metrics(
+            values, su.protocol, su.world, model, trajectories[split], seed, residual=z.get("residual"),
+            dynamics=data.dynamics, devices=config.devices,
+        )  # fmt: skip
+        return exact_objective(m, config.surrogate.travel_weight)
+
+    return score
+
+
+def search_method(config: TuneConfig, data: TuneData, models: dict, progress=None):
+    """A black-box search (``--method random|cmaes``, ``search.search``) of the eight
+    parameters, with the residual for ``--next decision`` (the full space), every
+    candidate scored by the exact closed loop; returns a ``search.Search``."""
+    from jaxplace.evaluation.tune.search import search, space_of
+
+    z0 = encode(default_values(float(data.setup.envs[0].resolution)))
+    base = models["decision"].residual if config.next == "decision" else None
+    space = space_of(z0, base, config.search.residual_scale)
+    sizes = tuple(int(np.asarray(sp.trajectories.env).shape[0]) for sp in (data.train, data.validation))
+    score = exact_scorer(config, data, models)
+    return search(config.method, score, space, sizes, config.search, int(config.seed), progress)
+
+
 def choose_method(config: TuneConfig, data: TuneData, fits: dict, models: dict, say) -> tuple[str, dict]:
     """The method whose tuned setting has the lowest exact validation objective (the
     exact closed loop's time until assistance plus ``travel_weight`` times the
@@ -326,14 +366,16 @@ def tune(
     ``InputError`` for bad input before anything is compiled. ``progress(step, train,
     validation)`` after each optimiser step; ``log(message)`` at each stage;
     ``checkpoint(state)`` after each validation step and ``resume`` (a state it was
-    given by a run of the same ``config``) as in ``fit`` (``--next best`` fits three
-    times and keeps no checkpoint)."""
+    given by a run of the same ``config``) as in ``fit`` (``--next best`` fits four
+    times and keeps no checkpoint). ``config.method`` ``random`` or ``cmaes``: a
+    black-box search instead of the gradient (``search_method``; no checkpoint),
+    ``progress(generation, train, validation)`` after each generation."""
     say = log or (lambda msg: None)
     t0 = time.perf_counter()
     data = prepare(config, say)
     timing = {"setup": round(time.perf_counter() - t0, 3)}
     t1 = time.perf_counter()
-    st = streams(config, data, say)
+    st = streams(config, data, say) if config.method == "gradient" else None  # a search never uses the surrogate
     timing["streams"] = round(time.perf_counter() - t1, 3)
     n_max = data.setup.protocol.static.n_max
     defaults = default_values(float(data.setup.envs[0].resolution))
@@ -341,12 +383,23 @@ def tune(
     timing["next_model"] = round(predicted.fit.seconds, 3) if predicted is not None else 0.0
     if resume is not None:
         say(f"resuming after step {resume.step}")
+    found = None  # the black-box search, if one ran
     if config.next == "best":  # each method fitted, the one best on the validation days kept
         fits = {}
         for method in BEST_OF:
             say(f"tuning with --next {method} ({config.objective}, at most {config.fit.steps} steps)")
             fits[method] = fit_method(method, config, data, st, models[method], progress)
         chosen, choice = choose_method(config, data, fits, models, say)
+    elif config.method != "gradient":  # a black-box search scored by the exact closed loop
+        ss = config.search
+        budget = ", ".join(
+            x for x in (f"{ss.evaluations:,} trajectory evaluations" if ss.evaluations is not None else "",
+                        f"{ss.seconds:g} s" if ss.seconds is not None else "") if x
+        )  # fmt: skip
+        say(f"searching (--method {config.method}, population {ss.population}, at most {budget})")
+        chosen, choice = config.next, None
+        found = search_method(config, data, models, progress)
+        fits = {chosen: found.fit}
     else:
         say(f"tuning ({config.objective}, at most {config.fit.steps} steps)")
         chosen, choice = config.next, None
@@ -358,9 +411,10 @@ def tune(
     timing["fit"] = round(sum(f.seconds for f in fits.values()), 3)
     tuned_next = with_next({}, result.best, models[chosen]).get("next")
     tuned_model = None if tuned_next is None else data.setup.model._replace(next=tuned_next)
-    objs = objectives(
-        {"default": defaults, "tuned": tuned if tuned_next is None else {**tuned, "next": tuned_next}}, st.inputs, n_max
-    )
+    objs = None
+    if st is not None:  # the surrogate's objectives at both settings
+        tuned_vals = tuned if tuned_next is None else {**tuned, "next": tuned_next}
+        objs = objectives({"default": defaults, "tuned": tuned_vals}, st.inputs, n_max)
     t2 = time.perf_counter()
     exact_val, table, names = exact_checks(config, data, defaults, tuned, say, tuned_model)
     timing["exact"] = round(time.perf_counter() - t2, 3)
@@ -383,13 +437,21 @@ def tune(
         rec["next_model_choice"] = choice
     if predicted is not None:
         rec["prediction_fit"] = predict.record(predicted)
-    return TuneResult(tuned, defaults, result, rec, md, model_file)
+    rec["method"] = config.method
+    if found is not None:
+        rec["search"] = report.search_record(config, found)
+        gradient_only = ("steps", "learning_rate", "warmup", "clip", "eval_every", "patience")
+        rec["fit"] = {k: v for k, v in rec["fit"].items() if k not in gradient_only}
+        rec["fit"]["optimizer"] = found.algorithm  # its steps are the search's generations
+    return TuneResult(tuned, defaults, result, rec, md, model_file, found)
 
 
 __all__ = [
     "BEST_OF",
     "choose_method",
     "counted_model",
+    "exact_scorer",
+    "search_method",
     "fit_method",
     "next_models",
     "predicted_model",
