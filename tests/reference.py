@@ -513,3 +513,74 @@ def load_movingai_scen(path) -> list[tuple[int, tuple[int, int], tuple[int, int]
         sx, sy, gx, gy = (int(p[i]) for i in (4, 5, 6, 7))
         out.append((int(p[0]), (sy, sx), (gy, gx), float(p[8])))
     return out
+
+
+# --------------------------------------------------------------------------- test trajectories (SPEC 10)
+
+
+def sequential_trajectories(rng, homes, n: int, cum0, cum_rows, s, budget: float, num_classes: int = 17):
+    """The test trajectories of ``sampling.make_trajectories`` as it drew them one
+    trajectory at a time, one generator call per draw: trajectory ``i`` in home
+    ``homes[i % len(homes)]``, a dict with ``obj_class`` [K], ``d`` (metres between the
+    objects, then the waypoints), ``n_waypoints`` and ``start_cells`` [C, 2]; ``cum0``
+    and ``cum_rows`` the routine's cumulative start and transition probabilities; ``s``
+    the ``Sampling`` settings. Returns the padded arrays (env, objects, dwell, speed,
+    waypoint, robot_start)."""
+    import bisect
+
+    length_max = s.max_objects
+    env_of = np.zeros(n, np.int32)
+    objects = np.full((n, length_max), -1, np.int32)
+    dwell_out = np.zeros((n, length_max), np.float32)
+    speed_out = np.zeros((n, length_max), np.float32)
+    way_out = np.full((n, length_max), -1, np.int32)
+    start_out = np.zeros((n, 2), np.int32)
+    sigma2 = np.log1p((s.dwell_std / s.dwell_mean) ** 2)
+    mu = np.log(s.dwell_mean) - sigma2 / 2
+    for i in range(n):
+        e = i % len(homes)
+        h = homes[e]
+        by_class = [np.flatnonzero(h["obj_class"] == c).tolist() for c in range(num_classes)]
+        length = int(rng.integers(s.min_objects, s.max_objects + 1))
+        cls = bisect.bisect_right(cum0, rng.random())
+        objs: list[int] = []
+        while len(objs) < length:
+            cls = min(cls, num_classes - 1)
+            cands = by_class[cls]
+            if len(cands):
+                o = int(cands[rng.integers(len(cands))])
+                if not objs or o != objs[-1]:
+                    objs.append(o)
+                    if len(objs) == length:
+                        break
+            row = cum_rows[cls]
+            cls = bisect.bisect_right(row, rng.random() * row[-1])
+        speed = np.clip(rng.normal(s.speed_mean, s.speed_std, length), s.speed_min, s.speed_max).astype(np.float32)
+        dwell = np.clip(rng.lognormal(mu, np.sqrt(sigma2), length), s.dwell_min, s.dwell_max).astype(np.float32)
+        nwp = h["n_waypoints"]
+        detour = (rng.random(length) < s.detour_prob) & (nwp > 0)
+        which = rng.integers(max(nwp, 1), size=length)
+        way = np.where(detour, which, -1)
+        speed[0], way[0] = 0.0, -1
+        d, k = h["d"], len(h["obj_class"])
+        total = float(dwell[0])
+        durations = [total]
+        for l_ in range(1, length):
+            a, b, w = objs[l_ - 1], objs[l_], way[l_]
+            leg = d[a, b] if w < 0 else d[a, k + w] + d[k + w, b]
+            total += float(leg) / float(speed[l_]) + float(dwell[l_])
+            durations.append(total)
+        keep = 1
+        for t in durations[1:]:
+            if t > budget and keep >= 2:
+                break
+            keep += 1
+        cells = h["start_cells"]
+        start = cells[rng.integers(len(cells))]
+        env_of[i] = e
+        objects[i, :keep] = objs[:keep]
+        dwell_out[i, :keep] = dwell[:keep]
+        speed_out[i, :keep] = speed[:keep]
+        way_out[i, :keep] = way[:keep]
+        start_out[i] = start
+    return env_of, objects, dwell_out, speed_out, way_out, start_out

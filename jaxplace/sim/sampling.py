@@ -26,6 +26,7 @@ source of distances of the evaluation.
 from __future__ import annotations
 
 import bisect
+import math
 from collections.abc import Sequence
 from typing import NamedTuple
 
@@ -35,6 +36,7 @@ from jaxplace.base.grid import NEIGHBOURS
 from jaxplace.core.interaction import CLASS_INDEX, CLASSES, NUM_CLASSES
 from jaxplace.formats.environment import Environment, main_component, waypoints_of
 from jaxplace.formats.trajectories import Recorded
+from jaxplace.sim import draws
 from jaxplace.sim.routines import RoutineModel, class_transition, default_routine, rng_for, stationary
 from jaxplace.sim.settings import Sampling
 from jaxplace.sim.world import EnvWorld, HostTables, distance_tables, step_tables
@@ -80,11 +82,15 @@ def sample_speed(rng: np.random.Generator, sampling: Sampling, size: int) -> np.
 def sample_dwell(rng: np.random.Generator, sampling: Sampling, size: int) -> np.ndarray:
     """Dwell times: lognormal with mean ``dwell_mean`` and std ``dwell_std``, clipped
     to ``[dwell_min, dwell_max]``."""
+    x = rng.lognormal(*lognormal_params(sampling), size)
+    return np.clip(x, sampling.dwell_min, sampling.dwell_max).astype(np.float32)
+
+
+def lognormal_params(sampling: Sampling) -> tuple[float, float]:
+    """``(mu, sigma)`` of the dwell's lognormal: mean ``dwell_mean``, std ``dwell_std``."""
     mean, std = sampling.dwell_mean, sampling.dwell_std
     sigma2 = np.log1p((std / mean) ** 2)
-    mu = np.log(mean) - sigma2 / 2
-    x = rng.lognormal(mu, np.sqrt(sigma2), size)
-    return np.clip(x, sampling.dwell_min, sampling.dwell_max).astype(np.float32)
+    return np.log(mean) - sigma2 / 2, np.sqrt(sigma2)
 
 
 def source_distances(env: Environment, tables: HostTables, waypoints: np.ndarray | None = None) -> np.ndarray:
@@ -141,8 +147,6 @@ def _object_chain(
     cum_rows: list[list[float]],
 ) -> list[int]:
     """Walk the class chain, mapping classes onto this env's objects (module doc)."""
-    if env.num_objects < 2:
-        raise ValueError(f"environment {env.name!r}: needs at least 2 objects for a trajectory")
     cls = bisect.bisect_right(cum0, rng.random())
     objs: list[int] = []
     for _ in range(200 * n_objects):
@@ -159,6 +163,32 @@ def _object_chain(
     raise ValueError(f"environment {env.name!r}: its object classes do not let the routine move between objects")
 
 
+class _Home(NamedTuple):
+    """What drawing a trajectory in one environment needs (host)."""
+
+    env: Environment
+    d: np.ndarray  # float32 [K + P, K + P]: ``source_distances``
+    n_waypoints: int
+    start_cells: np.ndarray  # int32 [C, 2]: the main component's cells
+    by_class: list[list[int]]  # object indices of each class
+
+
+def draw_trajectory(rng: np.random.Generator, home: _Home, cum0, cum_rows, sampling: Sampling):
+    """One test trajectory's draws, in the order that defines them (module doc):
+    objects (list), speed, dwell (float32 [n]), detour waypoint (int [n], -1 none)
+    and the robot's start cell; ``speed[0]`` and the first waypoint are still drawn
+    values here (``make_trajectories`` clears them)."""
+    length = int(rng.integers(sampling.min_objects, sampling.max_objects + 1))
+    objs = _object_chain(home.env, cum0, length, rng, home.by_class, cum_rows)
+    speed = sample_speed(rng, sampling, length)
+    dwell = sample_dwell(rng, sampling, length)
+    detour = (rng.random(length) < sampling.detour_prob) & (home.n_waypoints > 0)
+    which = rng.integers(max(home.n_waypoints, 1), size=length)
+    way = np.where(detour, which, -1)
+    start = home.start_cells[rng.integers(len(home.start_cells))]
+    return objs, speed, dwell, way, start
+
+
 def make_trajectories(
     envs: Sequence[Environment],
     n: int = TEST_TRAJECTORIES,
@@ -173,48 +203,284 @@ def make_trajectories(
     ``tables[e]``: env ``e``'s distance tables (``world.host_tables`` of the
     evaluation's world; computed with ``world.distance_tables`` if not given). Raises
     ``ValueError`` for an environment whose objects are not mutually reachable or
-    that has fewer than 2 objects."""
+    that has fewer than 2 objects.
+
+    The draws are those of ``draw_trajectory`` called for ``i = 0 .. n - 1`` on one
+    generator, without calling it per trajectory: one host pass finds where each
+    trajectory's draws fall in the generator's raw words (``draws.Words``; the class
+    chain and the 32-bit draws are walked there), then every value is computed for all
+    trajectories at once. A trajectory whose draws leave the generator's common paths
+    (a normal off the ziggurat's fast path, a rejected 32-bit draw, about one in ten)
+    has those draws made by a generator positioned at its words."""
+    homes, cum0, cum_rows = _homes(envs, n, sampling, tables, model)
+    walk = _walk(homes, n, seed, sampling, cum0, cum_rows)
+    return _assemble(walk, homes, n, seed, sampling, horizon_s - sampling.time_margin)
+
+
+def _homes(envs, n, sampling, tables, model):
     if not envs:
         raise ValueError("make_trajectories: no environment")
     if not 2 <= sampling.min_objects <= sampling.max_objects:
         raise ValueError("make_trajectories: need 2 <= min_objects <= max_objects")
     tables = distance_tables(list(envs)) if tables is None else tables
     model = model or default_routine()
-    m = class_transition(model)
     cum0 = np.cumsum(stationary(model))
     cum0 = (cum0 / cum0[-1]).tolist()
-    wps = [waypoints_of(e) for e in envs]
-    pair = []
-    for e, t, wp in zip(envs, tables, wps):
+    cum_rows = np.cumsum(class_transition(model), axis=1).tolist()
+    homes = []
+    for e, t in zip(envs, tables):
+        wp = waypoints_of(e)
         d = source_distances(e, t, wp)
         check_reachable(e, d)
-        pair.append(d)
-    comps = [np.argwhere(main_component(e)) for e in envs]
-    rng = rng_for(seed, "test")
-    out = trajectory_buffers(n, sampling.max_objects)
-    budget = horizon_s - sampling.time_margin
-    by_class = [_objects_by_class(e) for e in envs]
-    cum_rows = np.cumsum(m, axis=1).tolist()
+        homes.append(_Home(e, d, len(wp), np.argwhere(main_component(e)), _objects_by_class(e)))
+    for h in homes[: max(n, 0)]:  # the environments in the order trajectories first use them
+        if h.env.num_objects < 2:
+            raise ValueError(f"environment {h.env.name!r}: needs at least 2 objects for a trajectory")
+    return homes, cum0, cum_rows
+
+
+class _Walk(NamedTuple):
+    """Where each trajectory's draws fall (``_walk``): word positions, 32-bit draws
+    as sources (a half ``>= 0`` of ``words``, or ``-1 - j`` for ``extra[j]``)."""
+
+    words: draws.Words
+    length: np.ndarray  # int64 [N]: objects drawn
+    objects: list  # every trajectory's objects, one after another
+    normal_at: np.ndarray  # int64 [N]: word of the first speed; -1: ``drawn`` gives speed and dwell
+    detour_at: np.ndarray  # int64 [N]: word of the first detour draw; -1: ``drawn`` gives all
+    which_buffered: np.ndarray  # int64 [N]: source of the first waypoint draw if a half was held, else -1
+    which_at: np.ndarray  # int64 [N]: half of the first waypoint draw from a new word
+    start_src: np.ndarray  # int64 [N]: source of the start cell's draw (-1 - len(extra): none)
+    extra: list  # 32-bit halves held by a generator after it drew for a trajectory
+    drawn: dict  # trajectory -> its values drawn by a generator (speed, dwell[, way, start])
+
+
+def _walk(homes: list[_Home], n: int, seed: int, sampling: Sampling, cum0, cum_rows) -> _Walk:
+    """The one sequential pass (``make_trajectories``): trajectory ``i``'s draws begin
+    where trajectory ``i - 1``'s ended, so it walks them in order, reading the raw
+    words instead of calling the generator. It evaluates what decides how many words
+    follow (the number of objects, the class chain and its object choices, whether a
+    normal leaves the fast path, a 32-bit rejection) and records positions only."""
+    words = draws.Words(rng_for(seed, "test"))
+    lo, n_len = sampling.min_objects, sampling.max_objects - sampling.min_objects + 1
+    thr_len = draws.rejection_threshold(n_len)
+    top = NUM_CLASSES - 1
+    thr = [draws.rejection_threshold(k) for k in range(max(len(c) for h in homes for c in h.by_class) + 1)]
+    n_env = len(homes)
+    n_wp = [h.n_waypoints for h in homes]
+    thr_wp = [draws.rejection_threshold(k) for k in n_wp]
+    n_start = [len(h.start_cells) for h in homes]
+    thr_start = [draws.rejection_threshold(k) for k in n_start]
+    by_class = [h.by_class for h in homes]
+    mu, sigma = lognormal_params(sampling)
+    margin = 8 * sampling.max_objects * 201 + 16  # words a trajectory can use without leaving the common paths
+    length = np.zeros(n, np.int64)
+    normal_at = np.full(n, -1, np.int64)
+    detour_at = np.full(n, -1, np.int64)
+    which_buffered = np.full(n, -1, np.int64)
+    which_at = np.zeros(n, np.int64)
+    start_src = np.zeros(n, np.int64)
+    objects: list[int] = []
+    extra: list[int] = []
+    drawn: dict = {}
+    p, hv, hs = 0, -1, 0  # word position; the 32-bit half held (-1 none) and its source
+    dbl = half = slow = None
+
+    def generator_draws(i, p0, hv0):
+        """Trajectory ``i`` drawn by a generator at its words (``draw_trajectory``)."""
+        g, s = words.generator_at(p0, hv0)
+        values = draw_trajectory(g, homes[i % n_env], cum0, cum_rows, sampling)
+        p1, hv1 = words.position_after(g, p0, s)
+        return values, p1, hv1
+
     for i in range(n):
-        e = i % len(envs)
-        env, d, wp = envs[e], pair[e], wps[e]
-        length = int(rng.integers(sampling.min_objects, sampling.max_objects + 1))
-        objs = _object_chain(env, cum0, length, rng, by_class[e], cum_rows)
-        speed = sample_speed(rng, sampling, length)
-        dwell = sample_dwell(rng, sampling, length)
-        detour = (rng.random(length) < sampling.detour_prob) & (len(wp) > 0)
-        which = rng.integers(max(len(wp), 1), size=length)
-        way = np.where(detour, which, -1)
-        speed[0], way[0] = 0.0, -1
-        keep = kept_objects(leg_durations(d, env.num_objects, objs, way, speed, dwell), budget)
-        start = comps[e][rng.integers(len(comps[e]))]
-        out["env"][i] = e
-        out["objects"][i, :keep] = objs[:keep]
-        out["dwell"][i, :keep] = dwell[:keep]
-        out["speed"][i, :keep] = speed[:keep]
-        out["waypoint"][i, :keep] = way[:keep]
-        out["robot_start"][i] = start
-    return Trajectories(**out, seed=int(seed))
+        e = i % n_env
+        if p + margin > words.size:
+            words.grow(p + margin)
+            dbl, half, slow = memoryview(words.double), memoryview(words.half), memoryview(words.slow_before)
+        p0, hv0 = p, hv
+        ok = True
+        # the number of objects: integers(min, max + 1)
+        if n_len > 1:
+            if hv >= 0:
+                u, hv = hv, -1
+            else:
+                u, hv, hs, p = half[2 * p], half[2 * p + 1], 2 * p + 1, p + 1
+            m = u * n_len
+            ok = (m & draws.MASK32) >= thr_len
+            n_obj = lo + (m >> 32)
+        else:
+            n_obj = lo
+        # the class chain (_object_chain)
+        objs: list[int] = []
+        if ok:
+            cls = bisect.bisect_right(cum0, dbl[p])
+            p += 1
+            cands_of = by_class[e]
+            for _ in range(200 * n_obj):
+                if cls > top:
+                    cls = top
+                cands = cands_of[cls]
+                nc = len(cands)
+                if nc:
+                    if nc > 1:
+                        if hv >= 0:
+                            u, hv = hv, -1
+                        else:
+                            u, hv, hs, p = half[2 * p], half[2 * p + 1], 2 * p + 1, p + 1
+                        m = u * nc
+                        if (m & draws.MASK32) < thr[nc]:
+                            ok = False
+                            break
+                        o = cands[m >> 32]
+                    else:
+                        o = cands[0]
+                    if not objs or o != objs[-1]:
+                        objs.append(o)
+                        if len(objs) == n_obj:
+                            break
+                row = cum_rows[cls]
+                cls = bisect.bisect_right(row, dbl[p] * row[-1])
+                p += 1
+            else:
+                raise ValueError(
+                    f"environment {homes[e].env.name!r}: its object classes do not let the routine move between objects"
+                )
+        if ok:
+            # speed and dwell: 2 n normals; then n detour doubles
+            normal_at[i] = p
+            if slow[p + 2 * n_obj] != slow[p]:
+                g, s = words.generator_at(p)
+                drawn[i] = (g.normal(sampling.speed_mean, sampling.speed_std, n_obj), g.lognormal(mu, sigma, n_obj))
+                p, _ = words.position_after(g, p, s)
+                normal_at[i] = -1
+                if p + margin > words.size:
+                    words.grow(p + margin)
+                    dbl, half, slow = memoryview(words.double), memoryview(words.half), memoryview(words.slow_before)
+            else:
+                p += 2 * n_obj
+            detour_at[i] = p
+            p += n_obj
+            # the waypoint draws: integers(P, size=n)
+            k = n_wp[e]
+            if k > 1:
+                new = n_obj
+                if hv >= 0:
+                    which_buffered[i] = hs
+                    ok = ((hv * k) & draws.MASK32) >= thr_wp[e]
+                    hv, new = -1, n_obj - 1
+                which_at[i] = 2 * p
+                if thr_wp[e]:
+                    ok = ok and all(((half[2 * p + j] * k) & draws.MASK32) >= thr_wp[e] for j in range(new))
+                p += (new + 1) // 2
+                if new % 2:
+                    hv, hs = half[2 * p - 1], 2 * p - 1
+            # the robot's start: integers(C)
+            k = n_start[e]
+            if k > 1:
+                if hv >= 0:
+                    u, hv, start_src[i] = hv, -1, hs
+                else:
+                    u, hv, hs, start_src[i], p = half[2 * p], half[2 * p + 1], 2 * p + 1, 2 * p, p + 1
+                ok = ok and ((u * k) & draws.MASK32) >= thr_start[e]
+            else:
+                start_src[i] = 0  # integers(1) draws nothing: (u * 1) >> 32 is 0 for any half
+        if not ok:
+            drawn[i], p, hv = generator_draws(i, p0, hv0)
+            normal_at[i] = detour_at[i] = -1
+            objs = drawn[i][0]
+            drawn[i] = drawn[i][1:]
+            if hv >= 0:
+                extra.append(hv)
+                hs = -len(extra)
+            if p + margin > words.size:
+                words.grow(p + margin)
+                dbl, half, slow = memoryview(words.double), memoryview(words.half), memoryview(words.slow_before)
+        length[i] = len(objs)
+        objects.extend(objs)
+    return _Walk(words, length, objects, normal_at, detour_at, which_buffered, which_at, start_src, extra, drawn)
+
+
+def _assemble(walk: _Walk, homes: list[_Home], n: int, seed: int, sampling: Sampling, budget: float) -> Trajectories:
+    """Every value of every trajectory from the positions of ``walk``, at once: the
+    same arithmetic as ``draw_trajectory`` and ``kept_objects`` on the same words."""
+    words, length, length_max = walk.words, walk.length, sampling.max_objects
+    env = np.arange(n) % len(homes)
+    col = np.arange(length_max)
+    valid = col < length[:, None]
+    objects = np.full((n, length_max), -1, np.int64)
+    objects[valid] = walk.objects
+
+    def word(at):  # word positions -> indices into ``words`` (unread entries clipped)
+        return np.clip(at, 0, words.size - 1)
+
+    at = np.maximum(walk.normal_at, 0)[:, None]
+    speed = sampling.speed_mean + sampling.speed_std * words.normal_x[word(at + col)]
+    mu, sigma = lognormal_params(sampling)
+    z = mu + sigma * words.normal_x[word(at + length[:, None] + col)]
+    dwell = np.ones_like(z)
+    dwell[valid] = list(map(math.exp, z[valid].tolist()))  # libm's exp, as numpy's lognormal
+    for i, values in walk.drawn.items():  # normals a positioned generator drew
+        if len(values) == 2:
+            speed[i, : len(values[0])], dwell[i, : len(values[1])] = values
+    speed = np.clip(speed, sampling.speed_min, sampling.speed_max).astype(np.float32)
+    dwell = np.clip(dwell, sampling.dwell_min, sampling.dwell_max).astype(np.float32)
+    n_wp = np.array([h.n_waypoints for h in homes])[env]
+    detour = (words.double[word(np.maximum(walk.detour_at, 0)[:, None] + col)] < sampling.detour_prob) & (
+        n_wp[:, None] > 0
+    )
+    buffered = (walk.which_buffered >= 0)[:, None]
+    src = walk.which_at[:, None] + col - buffered
+    src = np.where(buffered & (col == 0), walk.which_buffered[:, None], src)
+    which = (_halves(walk, src) * np.maximum(n_wp, 1)[:, None].astype(np.uint64)) >> np.uint64(32)
+    way = np.where(detour, which.astype(np.int64), -1)
+    start = np.zeros((n, 2), np.int32)
+    u = _halves(walk, walk.start_src)
+    for e, h in enumerate(homes):
+        rows = env == e
+        idx = (u[rows] * np.uint64(len(h.start_cells))) >> np.uint64(32)
+        start[rows] = h.start_cells[idx.astype(np.intp)]
+    for i, values in walk.drawn.items():  # whole trajectories a positioned generator drew
+        if len(values) == 4:
+            k = int(length[i])
+            speed[i, :k], dwell[i, :k], way[i, :k], start[i] = values
+    speed[:, 0], way[:, 0] = 0.0, -1
+    keep = np.zeros(n, np.int64)
+    for e, h in enumerate(homes):
+        rows = np.flatnonzero(env == e)
+        keep[rows] = _kept(h, objects[rows], way[rows], speed[rows], dwell[rows], length[rows], budget)
+    kept = col < keep[:, None]
+    return Trajectories(
+        env=env.astype(np.int32),
+        objects=np.where(kept, objects, -1).astype(np.int32),
+        dwell=np.where(kept, dwell, 0.0).astype(np.float32),
+        speed=np.where(kept, speed, 0.0).astype(np.float32),
+        waypoint=np.where(kept, way, -1).astype(np.int32),
+        robot_start=start,
+        seed=int(seed),
+    )
+
+
+def _halves(walk: _Walk, src: np.ndarray) -> np.ndarray:
+    """The 32-bit draws of sources ``src`` (``_Walk``), uint64."""
+    half = walk.words.half[np.clip(src, 0, len(walk.words.half) - 1)].astype(np.uint64)
+    extra = np.asarray(walk.extra + [0], np.uint64)
+    return np.where(src >= 0, half, extra[np.clip(-1 - src, 0, len(extra) - 1)])
+
+
+def _kept(home: _Home, objects, way, speed, dwell, length, budget: float) -> np.ndarray:
+    """``kept_objects(leg_durations(...))`` of trajectories of one home, at once: the
+    legs in float32 as ``d`` holds them, the durations summed in float64 in order."""
+    d, k = home.d, home.env.num_objects
+    a, b, w = np.maximum(objects[:, :-1], 0), np.maximum(objects[:, 1:], 0), way[:, 1:]
+    via = k + np.maximum(w, 0)
+    leg = np.where(w < 0, d[a, b], d[a, via] + d[via, b])
+    col = np.arange(objects.shape[1])
+    valid = col < length[:, None]
+    v = np.where(valid[:, 1:], speed[:, 1:], 1.0).astype(np.float64)
+    t = np.cumsum(np.concatenate([dwell[:, :1].astype(np.float64), leg / v + dwell[:, 1:]], axis=1), axis=1)
+    over = (t > budget) & (col >= 2) & valid
+    return np.where(over.any(axis=1), over.argmax(axis=1), length)
 
 
 def trajectory_classes(traj: Trajectories, envs: Sequence[Environment]) -> list[list[str]]:
