@@ -2,17 +2,23 @@
 
 Times the default evaluation exactly as ``jaxplace evaluate`` runs it (8 built-in
 homes, 540 trajectories, 6 approaches, 600 s horizon, everything from a fresh
-process, compilation included), stage by stage: setup (training data, I), world
-(Q-learning values, all-pairs distance tables, planner fields), trajectories,
-simulation (first call includes compilation). A benchmark, not a test.
+process, compilation included), stage by stage as ``evaluation.pipeline.setup`` runs
+and times them: setup (training data, I), world tables (all-pairs distance tables,
+planner fields), Q-learning values, trajectories; then the simulation (first call
+includes compilation). A benchmark, not a test.
 
 Usage::
 
     python experiments/bench_evaluate.py                 # default evaluation, CPU
     python experiments/bench_evaluate.py --trajectories 100000 --chunk 100000 --repeat 2   # GPU
+    python experiments/bench_evaluate.py --trajectories 100000 --stage-runs 2 --repeat 0   # the stages only
 
 ``--repeat 2`` runs the simulation a second time on the same trajectories, so the
-second figure excludes compilation. Prints a Markdown table; ``--out`` writes JSON.
+second figure excludes compilation; ``--repeat 0`` runs none. ``--stage-runs 2`` runs
+the stages before the simulation a second time in the same process: its figures are
+what the stages' compiled programs and host work cost without compilation (the cost
+of a run whose programs come from the persistent compilation cache, less the cache's
+loading). Prints a Markdown table; ``--out`` writes JSON.
 """
 
 from __future__ import annotations
@@ -29,46 +35,34 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--trajectories", type=int, default=540)
     p.add_argument("--chunk", type=int, default=128, help="trajectories per compiled call (over all homes)")
-    p.add_argument("--repeat", type=int, default=1, help="simulation runs (the 2nd and later: compiled)")
+    p.add_argument("--repeat", type=int, default=1, help="simulation runs (the 2nd and later: compiled; 0: none)")
+    p.add_argument("--stage-runs", type=int, default=1, help="runs of the stages before the simulation (2nd: compiled)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default=None)
     args = p.parse_args(argv)
 
     t_start = time.perf_counter()
-    import jax
+    import jax  # noqa: F401  (its import counts as "import", as pipeline.setup would import it)
     import numpy as np
 
-    from jaxplace.core.interaction import learn_interaction
-    from jaxplace.core.planner import make_model
-    from jaxplace.evaluation import inputs
-    from jaxplace.sim import qlearning, routines, sampling
+    from jaxplace.evaluation import pipeline
     from jaxplace.sim.driver import simulate
     from jaxplace.sim.metrics import METRICS
-    from jaxplace.sim.world import build_world, host_tables, with_goal_values
 
     t_import = time.perf_counter()
     machine = record()
-    envs, _ = inputs.environments(None)
-    protocol = inputs.protocol(None, envs)
-    training = routines.training_sequences(args.seed)
-    model = make_model(learn_interaction(training))
-    t_setup = time.perf_counter()
-    world, info = build_world(envs, field_config=protocol.fields)
-    jax.block_until_ready(world)
-    tables = [host_tables(world, e) for e in range(len(envs))]
-    t_world = time.perf_counter()
-    qms = qlearning.learn_all(envs, world, training, args.seed, protocol.sampling)
-    world = with_goal_values(world, [q.values for q in qms], [q.log_prior for q in qms])
-    t_q = time.perf_counter()
-    traj = sampling.make_trajectories(
-        envs, args.trajectories, args.seed, protocol.sampling, protocol.max_time, tables=tables
-    )
-    t_traj = time.perf_counter()
+    stage_runs = []
+    for _ in range(max(args.stage_runs, 1)):
+        t0 = time.perf_counter()
+        su = pipeline.setup(None, args.trajectories, args.seed)
+        stage_runs.append({**su.timing_s, "total": round(time.perf_counter() - t0, 3)})
+    t_traj = t_import + stage_runs[0]["total"]
+    protocol, world, traj = su.protocol, su.world, su.trajectories
     sims = []
     result = None
     for _ in range(args.repeat):
         t0 = time.perf_counter()
-        result = simulate(protocol, world, traj, model=model, seed=args.seed, chunk=args.chunk)
+        result = simulate(protocol, world, traj, model=su.model, seed=args.seed, chunk=args.chunk)
         sims.append(time.perf_counter() - t0)
     t_end = time.perf_counter()
     steps = args.trajectories * protocol.static.num_steps
@@ -79,33 +73,45 @@ def main(argv=None) -> int:
         "chunk": args.chunk,
         "approaches": 6,
         "steps_per_trajectory": protocol.static.num_steps,
-        "world": {"shape": list(info.shape), "free_cells": list(info.free_cells), "objects": info.num_objects},
+        "world": {
+            "shape": list(np.asarray(world.free).shape[1:]),
+            "free_cells": [int(x) for x in np.asarray(world.free).sum(axis=(1, 2))],
+            "objects": int(np.asarray(world.obj_valid).shape[1]),
+        },
         "seconds": {
             "import": round(t_import - t_start, 2),
-            "setup": round(t_setup - t_import, 2),
-            "world_tables": round(t_world - t_setup, 2),
-            "qlearning_values": round(t_q - t_world, 2),
-            "trajectories": round(t_traj - t_q, 2),
+            "setup": stage_runs[0]["setup"],
+            "world_tables": stage_runs[0]["world"],
+            "qlearning_values": stage_runs[0]["qlearning"],
+            "trajectories": stage_runs[0]["trajectories"],
+            "before_simulation": round(t_traj - t_import, 2),
+            "stage_runs": stage_runs,
             "simulation_runs": [round(s, 2) for s in sims],
-            "total_first_run": round(t_traj - t_start + sims[0], 2),
+            "total_first_run": round(t_traj - t_start + (sims[0] if sims else 0.0), 2),
             "total_process": round(t_end - t_start, 2),
         },
-        "trajectory_steps_per_s_last_run": round(steps / sims[-1]),
-        "mean_metrics": {
-            m: np.nanmean(np.asarray(getattr(result.metrics, m)), axis=0).round(3).tolist() for m in METRICS
-        },
     }
+    if sims:
+        rec["trajectory_steps_per_s_last_run"] = round(steps / sims[-1])
+        rec["mean_metrics"] = {
+            m: np.nanmean(np.asarray(getattr(result.metrics, m)), axis=0).round(3).tolist() for m in METRICS
+        }
     s = rec["seconds"]
-    print("| stage | seconds |\n|---|---|")
-    for k in ("import", "setup", "world_tables", "qlearning_values", "trajectories"):
-        print(f"| {k} | {s[k]} |")
+    runs = "".join(f" run {i + 1} |" for i in range(len(stage_runs)))
+    print(f"| stage |{runs}\n|---|" + "---|" * len(stage_runs))
+    print(f"| import | {s['import']} |")
+    for k, label in (("setup", "setup"), ("world", "world_tables"), ("qlearning", "qlearning_values")):
+        print(f"| {label} |" + "".join(f" {r[k]} |" for r in stage_runs))
+    print("| trajectories |" + "".join(f" {r['trajectories']} |" for r in stage_runs))
+    print("| before the simulation |" + "".join(f" {r['total']} |" for r in stage_runs))
     for i, x in enumerate(s["simulation_runs"]):
         print(f"| simulation run {i + 1}{' (incl. compilation)' if i == 0 else ''} | {x} |")
     print(f"| **total, first run** | **{s['total_first_run']}** |")
-    print(
-        f"\n{args.trajectories} trajectories x {protocol.static.num_steps} steps x 6 approaches on {rec['device']}: "
-        f"{rec['trajectory_steps_per_s_last_run']:,} trajectory-steps/s (last run)"
-    )
+    if sims:
+        print(
+            f"\n{args.trajectories} trajectories x {protocol.static.num_steps} steps x 6 approaches on "
+            f"{rec['device']}: {rec['trajectory_steps_per_s_last_run']:,} trajectory-steps/s (last run)"
+        )
     if args.out:
         with open(args.out, "w") as f:
             json.dump(rec, f, indent=1)

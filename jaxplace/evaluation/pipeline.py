@@ -91,7 +91,7 @@ def setup(
     from jaxplace.core.interaction import learn_interaction
     from jaxplace.core.planner import make_model
     from jaxplace.sim import qlearning
-    from jaxplace.sim.world import build_world, host_tables, with_goal_values
+    from jaxplace.sim.world import all_host_tables, build_world, with_goal_values
 
     t0 = time.perf_counter()
     env_list, labels = inputs.environments(envs)
@@ -108,7 +108,7 @@ def setup(
     world, _ = build_world(env_list, field_config=protocol.fields)
     if next_model is not None:  # the object-level model of its home (docs/model.md section 13)
         model = model._replace(next=inputs.next_model_for(next_model, env_list, int(np.asarray(world.obj_class).shape[-1])))
-    tables = [host_tables(world, e) for e in range(len(env_list))]
+    tables = all_host_tables(world)
     jax.block_until_ready(world)
     t_world = time.perf_counter()
     try:

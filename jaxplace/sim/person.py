@@ -257,9 +257,7 @@ def person_trace(
     """The whole trajectory: ``person_update`` at every planner update from
     ``person_init``; returns the final state and the records ``[U, ...]``."""
     return jax.lax.scan(
-        lambda p, u: person_update(p, traj, world, u, sim, static),
-        person_init(traj, world),
-        jnp.arange(static.num_updates),
+        lambda p, u: person_update(p, traj, world, u, sim, static), person_init(traj, world), jnp.arange(static.num_updates)
     )
 
 

@@ -174,15 +174,30 @@ def learn(
     from jaxplace.sim.sampling import training_paths
 
     walked = training_paths(env, world, tables, sequences, seed, sampling)
+    free, cost, goals, prior = _inputs(env, tables, walked, kappa, smooth)
+    values = goal_values(jnp.asarray(free), jnp.asarray(cost), jnp.asarray(goals), jnp.float32(env.resolution))
+    return _model(env, np.asarray(values), cost, prior)
+
+
+def _inputs(env: Environment, tables, walked, kappa: float, smooth: float, goal_count: int | None = None):
+    """``goal_values``'s inputs on the padded map: free mask, learned cost, the goals
+    padded with ``(-1, -1)`` to ``goal_count`` (default: the next multiple of 8); and
+    the prior over goals."""
     free = pad_grid(env.free, tables.cell_index.shape)
     visits = visit_counts(free.shape, [p.cells for p in walked])
     cost = learned_cost(free, visits, kappa, smooth)
     k = env.num_objects
-    goals = np.concatenate([env.obj_cell, np.full((-(-k // 8) * 8 - k, 2), -1, np.int32)]).astype(np.int32)
-    values = goal_values(jnp.asarray(free), jnp.asarray(cost), jnp.asarray(goals), jnp.float32(env.resolution))
+    size = -(-k // 8) * 8 if goal_count is None else goal_count
+    goals = np.concatenate([env.obj_cell, np.full((size - k, 2), -1, np.int32)]).astype(np.int32)
+    return free, cost, goals, destination_prior([p.objects for p in walked], k)
+
+
+def _model(env: Environment, values: np.ndarray, cost: np.ndarray, prior: np.ndarray) -> QModel:
     h, w = env.shape
-    prior = destination_prior([p.objects for p in walked], k)
-    return QModel(np.asarray(values)[:k, :h, :w], cost[:h, :w], prior)
+    return QModel(values[: env.num_objects, :h, :w], cost[:h, :w], prior)
+
+
+_goal_values_all = jax.jit(jax.vmap(goal_values))
 
 
 def learn_all(
@@ -192,10 +207,25 @@ def learn_all(
     seed: int = 0,
     sampling: Sampling = Sampling(),
 ) -> list[QModel]:
-    """``learn`` on every environment of ``world`` (the same training sequences on each map)."""
-    from jaxplace.sim.world import env_world, host_tables
+    """``learn`` on every environment of ``world`` (the same training sequences on each
+    map), the maps together: their shortest-path steps in one compiled call, their
+    goal values in another (``goal_values`` of each map, batched; a map's values do
+    not depend on the others' or on the goals' padding)."""
+    from jaxplace.formats.environment import waypoints_of
+    from jaxplace.sim.sampling import training_paths
+    from jaxplace.sim.world import all_host_tables, all_step_tables
 
-    return [learn(e, env_world(world, i), host_tables(world, i), sequences, seed, sampling) for i, e in enumerate(envs)]
+    tables = all_host_tables(world)
+    steps = all_step_tables(world, [np.concatenate([e.obj_cell, waypoints_of(e)]) for e in envs])
+    size = max(-(-e.num_objects // 8) * 8 for e in envs)
+    parts = [
+        _inputs(e, t, training_paths(e, None, t, sequences, seed, sampling, steps=st), KAPPA, SMOOTH, size)
+        for e, t, st in zip(envs, tables, steps)
+    ]
+    free, cost, goals = (np.stack(x) for x in list(zip(*parts))[:3])
+    res = np.asarray([e.resolution for e in envs], np.float32)
+    values = np.asarray(_goal_values_all(free, cost, goals, res))
+    return [_model(e, v, c, prior) for e, v, (_, c, _, prior) in zip(envs, values, parts)]
 
 
 def stack_values(models: Sequence[QModel], shape: tuple[int, int], k: int) -> tuple[np.ndarray, np.ndarray]:

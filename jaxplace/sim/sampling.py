@@ -473,7 +473,7 @@ def _kept(home: _Home, objects, way, speed, dwell, length, budget: float) -> np.
     legs in float32 as ``d`` holds them, the durations summed in float64 in order."""
     d, k = home.d, home.env.num_objects
     a, b, w = np.maximum(objects[:, :-1], 0), np.maximum(objects[:, 1:], 0), way[:, 1:]
-    via = k + np.maximum(w, 0)
+    via = np.minimum(k + np.maximum(w, 0), len(d) - 1)  # (any row where there is no waypoint: not read)
     leg = np.where(w < 0, d[a, b], d[a, via] + d[via, b])
     col = np.arange(objects.shape[1])
     valid = col < length[:, None]
@@ -568,27 +568,33 @@ class WalkedPath(NamedTuple):
 
 def training_paths(
     env: Environment,
-    world: EnvWorld,
+    world: EnvWorld | None,
     tables: HostTables,
     sequences: Sequence[Sequence[str]],
     seed: int = 0,
     sampling: Sampling = Sampling(),
     max_steps: int = 4096,
+    *,
+    steps: np.ndarray | None = None,
 ) -> list[WalkedPath]:
     """The training sequences walked on ``env`` (``world``, ``tables``: its entry of
-    the evaluation's world, ``world.env_world`` and ``world.host_tables``): each class mapped onto an object of that class (uniform
-    among several, classes the env lacks skipped, no object twice in a row), each leg
-    a shortest path (SPEC 2 step rule), through a detour waypoint with
-    ``detour_prob``; draws from stream ``"qlearning"``. One ``WalkedPath`` per
-    sequence that has at least 2 objects in this env."""
+    the evaluation's world, ``world.env_world`` and ``world.host_tables``): each class
+    mapped onto an object of that class (uniform among several, classes the env lacks
+    skipped, no object twice in a row), each leg a shortest path (SPEC 2 step rule),
+    through a detour waypoint with ``detour_prob``; draws from stream ``"qlearning"``.
+    One ``WalkedPath`` per sequence that has at least 2 objects in this env.
+    ``steps``: ``world.step_tables`` towards the objects, then the waypoints, if
+    already computed (``world`` is then not read). Every leg is walked at once, one
+    table look-up per step (each leg starts where the one before it ended: at its
+    target, which ``check_reachable`` makes reachable)."""
     wp = waypoints_of(env)
     k = env.num_objects
     check_reachable(env, source_distances(env, tables, wp))
     src = np.concatenate([env.obj_cell, wp]).astype(np.int32)
-    steps = step_tables(world, src)  # [S, F]
+    steps = step_tables(world, src) if steps is None else steps  # [S, F]
     rng = rng_for(seed, "qlearning")
     by_class = [np.flatnonzero(env.obj_class == c) for c in range(NUM_CLASSES)]
-    paths = []
+    walked_objects, leg_from, leg_to = [], [], []
     for seq in sequences:
         objs: list[int] = []
         for name in seq:
@@ -604,17 +610,32 @@ def training_paths(
             if rng.random() < sampling.detour_prob and len(wp):
                 targets.append(k + int(rng.integers(len(wp))))
             targets.append(b)
-        cells = [src[objs[0]]]
-        cur = src[objs[0]].copy()
-        for t in targets:
-            for _ in range(max_steps):
-                s = steps[t, tables.cell_index[cur[0], cur[1]]]
-                if s < 0:
-                    break
-                cur = cur + NEIGHBOURS[s]
-                cells.append(cur.copy())
-        paths.append(WalkedPath(objs, np.array(cells, np.int32)))
-    return paths
+        walked_objects.append(objs)
+        leg_from.append([objs[0]] + targets[:-1])
+        leg_to.append(targets)
+    legs = np.array([len(t) for t in leg_to], np.int64)
+    if not len(legs):
+        return []
+    target = np.concatenate(leg_to)
+    cur = src[np.concatenate(leg_from)]  # [legs, 2]
+    trace, active = [], np.ones(len(target), bool)
+    for _ in range(max_steps):
+        s = steps[target, tables.cell_index[cur[:, 0], cur[:, 1]]]
+        active &= s >= 0
+        if not active.any():
+            break
+        cur = np.where(active[:, None], cur + NEIGHBOURS[np.maximum(s, 0)], cur)
+        trace.append(np.where(active[:, None], cur, -1))
+    trace = np.stack(trace, axis=1) if trace else np.zeros((len(target), 0, 2), np.int32)  # [legs, steps, 2]
+    per_leg = (trace[:, :, 0] >= 0).sum(axis=1)
+    cells = trace[trace[:, :, 0] >= 0].astype(np.int32)  # every leg's cells, leg after leg
+    ends = np.cumsum(per_leg)
+    path_end = ends[np.cumsum(legs) - 1]
+    path_start = np.concatenate([[0], path_end[:-1]])
+    return [
+        WalkedPath(objs, np.concatenate([src[objs[0]][None], cells[a:b]]))
+        for objs, a, b in zip(walked_objects, path_start, path_end)
+    ]
 
 
 __all__ = [

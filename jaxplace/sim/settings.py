@@ -137,7 +137,9 @@ def loop_bounds(dt: float, person_speed: float, robot_speed: float, follow_dista
 BOUNDS = ("person_moves", "robot_moves", "follow_steps")
 
 
-def fit_bounds(static: SimStatic, *, person_speed: float, robot_speed, follow_distance, resolution: float) -> SimStatic:
+def fit_bounds(
+    static: SimStatic, *, person_speed: float, robot_speed, follow_distance, resolution: float
+) -> SimStatic:
     """``static`` with its motion loops' bounds (``BOUNDS``) for the fastest person,
     the largest robot speed and follow distance (each may be a batch of values) and
     the finest grid: the one place the bounds are computed."""
@@ -199,12 +201,7 @@ def protocol(values: dict | None = None, *, resolution: float = 0.25, base: Prot
     def group(cls, name):
         return cls(**{k: flat[k] for k in declared.keys(name)})
 
-    planner, fields, sim, sampling = (
-        group(Params, "planner"),
-        group(FieldConfig, "fields"),
-        group(SimParams, "sim"),
-        group(Sampling, "sampling"),
-    )
+    planner, fields, sim, sampling = group(Params, "planner"), group(FieldConfig, "fields"), group(SimParams, "sim"), group(Sampling, "sampling")
     static = SimStatic(
         dt=float(flat["dt"]),
         steps_per_update=spu,

@@ -26,6 +26,7 @@ simulator can ``vmap`` over trajectories with one ``EnvWorld`` shared.
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from typing import NamedTuple
@@ -40,7 +41,7 @@ from jaxplace.base.padding import pad_axis, pad_grid
 from jaxplace.core import geodesic
 from jaxplace.core.interaction import NUM_CLASSES, default_help
 from jaxplace.core.params import FieldConfig
-from jaxplace.core.planner import Fields, Scene, make_scene, prepare, static_sizes
+from jaxplace.core.planner import Fields, Scene, prepare, static_sizes
 from jaxplace.core.utility import inverse_distance
 from jaxplace.formats.environment import Environment, padded_arrays, waypoints_of
 
@@ -132,15 +133,31 @@ def step_towards(w: EnvWorld, cell: Int[Array, "2"], target: Int[Array, "2"]) ->
     return jnp.where(ok, first, -1)
 
 
-@jax.jit
-def _step_tables(w: EnvWorld, targets: Int[Array, "S 2"]) -> Int[Array, "S F"]:
+def _steps_one(w: EnvWorld, targets: Int[Array, "S 2"]) -> Int[Array, "S F"]:
     return jax.vmap(lambda t: jax.vmap(lambda c: step_towards(w, c, t))(w.free_cells))(targets)
+
+
+_step_tables = jax.jit(_steps_one)
+_step_tables_all = jax.jit(jax.vmap(_steps_one))
 
 
 def step_tables(w: EnvWorld, targets) -> np.ndarray:
     """``step_towards`` from every table row towards each of ``targets`` (host
     numpy, int32 [S, F]): a whole path to a target is then one look-up per step."""
     return np.asarray(_step_tables(w, jnp.asarray(targets, jnp.int32).reshape(-1, 2)))
+
+
+def all_step_tables(world: World, targets: list) -> list[np.ndarray]:
+    """``step_tables`` of every environment ``e`` of ``world`` towards its
+    ``targets[e]`` [S_e, 2], in one compiled call (the targets padded to one count
+    with a cell off the grid, whose rows are dropped)."""
+    targets = [np.asarray(t, np.int32).reshape(-1, 2) for t in targets]
+    size = max(1, max(len(t) for t in targets))
+    padded = np.full((len(targets), size, 2), -1, np.int32)
+    for e, t in enumerate(targets):
+        padded[e, : len(t)] = t
+    steps = np.asarray(_step_tables_all(world, padded))
+    return [steps[e, : len(t)] for e, t in enumerate(targets)]
 
 
 class HostTables(NamedTuple):
@@ -166,6 +183,13 @@ def host_tables(world: World, e: int) -> HostTables:
     )
 
 
+def all_host_tables(world: World) -> list[HostTables]:
+    """Every environment's distance tables on the host (``host_tables`` of each), each
+    array fetched from the device once."""
+    index, pair, res = np.asarray(world.cell_index), np.asarray(world.pair_dist), np.asarray(world.resolution)
+    return [HostTables(index[e], pair[e], float(res[e])) for e in range(len(res))]
+
+
 # --------------------------------------------------------------------------- building
 
 
@@ -185,27 +209,36 @@ def object_facing(free: np.ndarray, cells: np.ndarray) -> np.ndarray:
     return out
 
 
-_allowed_moves = jax.jit(grid.allowed_moves)
+_allowed_moves = jax.jit(jax.vmap(grid.allowed_moves))
 
 
-def neighbour_table(free: np.ndarray, index: np.ndarray, cells: np.ndarray) -> np.ndarray:
-    """Table row of each allowed move from each free cell (``grid.allowed_moves``),
-    -1 where not allowed. Int32 [F, 8]."""
+def neighbour_table(
+    free: np.ndarray, index: np.ndarray, cells: np.ndarray, allowed: np.ndarray | None = None
+) -> np.ndarray:
+    """Table row of each allowed move from each free cell (``grid.allowed_moves``,
+    ``allowed`` [8, H, W] if already computed), -1 where not allowed. Int32 [F, 8]."""
     h, w = free.shape
-    allowed = np.asarray(_allowed_moves(jnp.asarray(free)))[:, cells[:, 0], cells[:, 1]].T  # [F, 8]
+    if allowed is None:
+        allowed = np.asarray(_allowed_moves(jnp.asarray(free)[None]))[0]
+    allowed = allowed[:, cells[:, 0], cells[:, 1]].T  # [F, 8]
     rr = cells[:, 0:1] + grid.NEIGHBOURS[None, :, 0]
     cc = cells[:, 1:2] + grid.NEIGHBOURS[None, :, 1]
     target = index[np.clip(rr, 0, h - 1), np.clip(cc, 0, w - 1)]
     return np.where(allowed, target, -1).astype(np.int32)
 
 
-_prepare = jax.jit(prepare, static_argnames=("max_steps", "snap_cells", "how"))
+@functools.partial(jax.jit, static_argnames=("max_steps", "snap_cells", "how"))
+def _prepare_all(scenes: Scene, config: FieldConfig, *, max_steps: int, snap_cells: int, how) -> tuple[Fields, Array]:
+    """``prepare`` of every scene of a batch [E, ...], one after another in one
+    compiled call (``lax.map``: each scene as ``prepare`` computes it alone), and the
+    goal values ``distance_values`` of its fields."""
+    fields = jax.lax.map(lambda sc: prepare(sc, config, max_steps=max_steps, snap_cells=snap_cells, how=how), scenes)
+    return fields, distance_values(fields.dist)
 
 
-@jax.jit
-def _pair_rows(free: Array, sources: Array, cells: Array) -> Array:
-    """Cells [C*B] fields from ``sources`` [C, B, 2], read at ``cells`` [N, 2]: one
-    compiled call, the chunks mapped on the device (no host round trip per chunk)."""
+def _pair_chunks(free: Array, sources: Array, cells: Array) -> Array:
+    """Cells [C*B, N]: fields from ``sources`` [C, B, 2], read at ``cells`` [N, 2],
+    the chunks one after another on the device."""
 
     def chunk(src):
         d, _ = geodesic.distance_cells(free, src)
@@ -215,19 +248,49 @@ def _pair_rows(free: Array, sources: Array, cells: Array) -> Array:
     return rows.reshape((-1, cells.shape[0]))
 
 
-def pair_table(free: np.ndarray, cells: np.ndarray, resolution: float, size: int) -> np.ndarray:
-    """All-pairs geodesic metres between ``cells`` (free), padded to ``[size, size]``
-    with inf. Exact: one distance transform per source, ``PAIR_BATCH`` at a time."""
-    n = len(cells)
+@jax.jit
+def _pair_tables(free: Array, sources: Array, cells: Array, count: Array, resolution: Array) -> Array:
+    """Every environment's table [E, N, N] (metres; inf beyond its ``count`` [E] cells)
+    from ``free`` [E, H, W], ``sources`` [E, C, B, 2] and ``cells`` [E, N, 2]
+    (``_pair_chunks``), the environments one after another in one call."""
+    n = cells.shape[1]
+
+    def one(x):
+        free, sources, cells, count, resolution = x
+        d = _pair_chunks(free, sources, cells)[:n]
+        inside = jnp.arange(n) < count
+        return jnp.where(inside[:, None] & inside[None, :], d * resolution, jnp.inf)
+
+    return jax.lax.map(one, (free, sources, cells, count, resolution))
+
+
+def pair_tables(frees: list[np.ndarray], cells: list[np.ndarray], resolutions, size: int) -> Array:
+    """All-pairs geodesic metres between each map's ``cells`` (free), each padded to
+    ``[size, size]`` with inf: float32 [E, size, size] on the device. Exact: one
+    distance transform per source, ``PAIR_BATCH`` at a time, every map in one
+    compiled call."""
     n_chunks = max(1, -(-size // PAIR_BATCH))  # static per world size: one compilation
-    src = np.full((n_chunks * PAIR_BATCH, 2), -1, np.int32)
-    src[:n] = cells
-    at = np.zeros((size, 2), np.int32)
-    at[:n] = cells
-    d = np.asarray(_pair_rows(free, src.reshape(n_chunks, PAIR_BATCH, 2), at))
-    out = np.full((size, size), np.inf, np.float32)
-    out[:n, :n] = d[:n, :n] * np.float32(resolution)
-    return out
+    src = np.full((len(frees), n_chunks * PAIR_BATCH, 2), -1, np.int32)
+    at = np.zeros((len(frees), size, 2), np.int32)
+    for e, c in enumerate(cells):
+        src[e, : len(c)] = c
+        at[e, : len(c)] = c
+    count = np.array([len(c) for c in cells], np.int32)
+    res = np.asarray(resolutions, np.float32)
+    return _pair_tables(np.stack(frees), src.reshape(len(frees), n_chunks, PAIR_BATCH, 2), at, count, res)
+
+
+def pair_table(free: np.ndarray, cells: np.ndarray, resolution: float, size: int) -> np.ndarray:
+    """All-pairs geodesic metres between ``cells`` (free) of one map, padded to
+    ``[size, size]`` with inf (``pair_tables``; host float32)."""
+    return np.asarray(pair_tables([free], [cells], [resolution], size)[0])
+
+
+def _cells_and_index(free: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    cells = np.argwhere(free).astype(np.int32)  # row-major
+    index = np.full(free.shape, -1, np.int32)
+    index[cells[:, 0], cells[:, 1]] = np.arange(len(cells), dtype=np.int32)
+    return cells, index
 
 
 def distance_tables(envs: list[Environment], shape: tuple[int, int] | None = None) -> list[HostTables]:
@@ -235,14 +298,11 @@ def distance_tables(envs: list[Environment], shape: tuple[int, int] | None = Non
     ``build_world`` computes them (without the rest of the world)."""
     h = max(max(e.shape[0] for e in envs), shape[0] if shape else 0)
     w = max(max(e.shape[1] for e in envs), shape[1] if shape else 0)
-    out = []
-    for env in envs:
-        free = pad_grid(env.free, (h, w))
-        cells = np.argwhere(free).astype(np.int32)
-        index = np.full((h, w), -1, np.int32)
-        index[cells[:, 0], cells[:, 1]] = np.arange(len(cells), dtype=np.int32)
-        out.append(HostTables(index, pair_table(free, cells, env.resolution, len(cells)), float(env.resolution)))
-    return out
+    frees = [pad_grid(env.free, (h, w)) for env in envs]
+    cells, index = zip(*(_cells_and_index(f) for f in frees))
+    size = max(len(c) for c in cells)
+    pairs = np.asarray(pair_tables(frees, list(cells), [e.resolution for e in envs], size))
+    return [HostTables(i, p[: len(c), : len(c)], float(e.resolution)) for e, c, i, p in zip(envs, cells, index, pairs)]
 
 
 def distance_values(fields_dist: Array) -> Array:
@@ -285,39 +345,44 @@ def build_world(
     f = max(max(counts), num_free or 0)
     sizes = static_sizes(field_config, [e.resolution for e in envs])
 
-    parts = []
+    scenes, facing, ohelp, wp_cell, wp_valid, q_prior = [], [], [], [], [], []
     for env, wp in zip(envs, waypoints):
         free, _, cell, cls, valid, _ = padded_arrays(env, (h, w), k)
-        facing = pad_axis(object_facing(free, env.obj_cell), 0, k, 0.0)
-        ohelp = pad_axis(env.help_flags(help_cls), 0, k, False)
-        cells = np.argwhere(free).astype(np.int32)  # row-major
-        index = np.full((h, w), -1, np.int32)
-        index[cells[:, 0], cells[:, 1]] = np.arange(len(cells), dtype=np.int32)
-        sc = make_scene(free, env.resolution, cell, cls, valid, ohelp.astype(np.int32))
-        fields = _prepare(sc, field_config, how=how, **sizes)
+        facing.append(pad_axis(object_facing(free, env.obj_cell), 0, k, 0.0))
+        ohelp.append(pad_axis(env.help_flags(help_cls), 0, k, False))
+        scenes.append((free, np.float32(env.resolution), cell, cls, valid, ohelp[-1].astype(np.int32)))
+        wp_cell.append(pad_axis(np.asarray(wp, np.int32).reshape(-1, 2), 0, p, 0))
+        wp_valid.append(pad_axis(np.ones(len(wp), bool), 0, p, False))
         qp = np.full(k, -np.inf, np.float32)
         qp[: env.num_objects] = -np.log(max(env.num_objects, 1))
-        parts.append(
-            EnvWorld(
-                free=jnp.asarray(free),
-                resolution=jnp.asarray(env.resolution, jnp.float32),
-                obj_cell=jnp.asarray(cell),
-                obj_class=jnp.asarray(cls),
-                obj_valid=jnp.asarray(valid),
-                obj_help=jnp.asarray(ohelp),
-                obj_facing=jnp.asarray(facing),
-                fields=fields,
-                wp_cell=jnp.asarray(pad_axis(np.asarray(wp, np.int32).reshape(-1, 2), 0, p, 0)),
-                wp_valid=jnp.asarray(pad_axis(np.ones(len(wp), bool), 0, p, False)),
-                cell_index=jnp.asarray(index),
-                free_cells=jnp.asarray(pad_axis(cells, 0, f, 0)),
-                neighbours=jnp.asarray(pad_axis(neighbour_table(free, index, cells), 0, f, -1)),
-                pair_dist=jnp.asarray(pair_table(free, cells, env.resolution, f)),
-                q_values=distance_values(fields.dist),
-                q_log_prior=jnp.asarray(qp),
-            )
-        )
-    world = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *parts)
+        q_prior.append(qp)
+    scenes = Scene(*(np.stack(x) for x in zip(*scenes)))
+    fields, q_values = _prepare_all(scenes, field_config, how=how, **sizes)
+    frees = list(scenes.free)
+    cells, index = zip(*(_cells_and_index(fr) for fr in frees))
+    allowed = np.asarray(_allowed_moves(scenes.free))  # [E, 8, H, W]
+    pairs = pair_tables(frees, list(cells), [e.resolution for e in envs], f)
+    host = EnvWorld(
+        free=scenes.free,
+        resolution=scenes.resolution,
+        obj_cell=scenes.obj_cell,
+        obj_class=scenes.obj_class,
+        obj_valid=scenes.obj_valid,
+        obj_help=np.stack(ohelp),
+        obj_facing=np.stack(facing).astype(np.float32),
+        fields=None,
+        wp_cell=np.stack(wp_cell),
+        wp_valid=np.stack(wp_valid),
+        cell_index=np.stack(index),
+        free_cells=np.stack([pad_axis(c, 0, f, 0) for c in cells]),
+        neighbours=np.stack(
+            [pad_axis(neighbour_table(fr, i, c, a), 0, f, -1) for fr, i, c, a in zip(frees, index, cells, allowed)]
+        ),
+        pair_dist=None,
+        q_values=None,
+        q_log_prior=np.stack(q_prior),
+    )
+    world = jax.device_put(host)._replace(fields=fields, pair_dist=pairs, q_values=q_values)
     info = WorldInfo(
         names=tuple(e.name for e in envs),
         shape=(h, w),
@@ -361,9 +426,11 @@ __all__ = [
     "distance_tables",
     "env_world",
     "host_tables",
+    "all_host_tables",
     "index_of",
     "scene",
     "step_tables",
+    "all_step_tables",
     "step_towards",
     "table_dist",
     "with_goal_values",

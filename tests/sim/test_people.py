@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -11,10 +12,18 @@ from scipy import integrate, stats
 
 from jaxplace.base.errors import InputError, Where
 from jaxplace.core.interaction import CLASS_INDEX, CLASSES, learn_interaction
-from jaxplace.formats.environment import Environment, default_waypoints, parse_environment, parse_rows
-from jaxplace.sim import routines, sampling
+from jaxplace.formats.environment import (
+    Environment,
+    default_waypoints,
+    main_component,
+    parse_environment,
+    parse_rows,
+    waypoints_of,
+)
+from jaxplace.sim import draws, routines, sampling
 from jaxplace.sim.settings import Sampling
-from jaxplace.sim.world import build_world, env_world, host_tables
+from jaxplace.sim.world import build_world, distance_tables, env_world, host_tables
+from tests import reference
 
 ROWS = [
     "##############",
@@ -224,6 +233,77 @@ def test_duration_fits_the_horizon():
         assert k == 2 or total <= horizon - cfg.time_margin + 1e-3
         cut += k < cfg.min_objects
     assert cut > 0  # the horizon did bind
+
+
+def _one_at_a_time(envs, tables, n, seed, cfg, horizon):
+    """``tests.reference.sequential_trajectories``: the draws one generator call at a time."""
+    model = routines.default_routine()
+    cum0 = np.cumsum(routines.stationary(model))
+    homes = [
+        {
+            "obj_class": e.obj_class,
+            "d": sampling.source_distances(e, t),
+            "n_waypoints": len(waypoints_of(e)),
+            "start_cells": np.argwhere(main_component(e)),
+        }
+        for e, t in zip(envs, tables)
+    ]
+    rng = routines.rng_for(seed, "test")
+    cum_rows = np.cumsum(routines.class_transition(model), axis=1).tolist()
+    return reference.sequential_trajectories(
+        rng, homes, n, (cum0 / cum0[-1]).tolist(), cum_rows, cfg, horizon - cfg.time_margin
+    )
+
+
+@pytest.fixture(scope="module")
+def draw_homes(envs):
+    """Homes with 0, 1, 3 (32-bit draws that can be rejected) and the default waypoints."""
+    homes = [
+        envs[0],
+        replace(envs[1], waypoints=np.zeros((0, 2), np.int32)),
+        replace(small_env("three"), waypoints=np.array([[3, 3], [1, 10], [5, 10]], np.int32)),
+        replace(envs[1], name="one", waypoints=np.array([[3, 3]], np.int32)),
+    ]
+    return homes, distance_tables(homes)
+
+
+CASES = [  # homes, n, seed, settings, horizon
+    (slice(None), 400, 0, Sampling(), 600.0),
+    (slice(None), 61, 3, Sampling(min_objects=3, max_objects=3, detour_prob=0.9), 600.0),
+    (slice(1, 3), 1, 1, Sampling(), 600.0),
+    (slice(0, 2), 150, 2, Sampling(dwell_min=20.0, dwell_max=30.0, speed_std=1.0), 60.0),
+]
+
+
+@pytest.mark.parametrize("case", range(len(CASES)))
+def test_sampling_draws_as_one_trajectory_at_a_time(draw_homes, case):
+    """``make_trajectories`` (the generator's words walked once, the values computed
+    at once) equals the per-trajectory loop draw for draw: every array exactly, on
+    homes with 0, 1, 3 and 16 waypoints, one length of trajectory, short horizons
+    (case 0 has about 80 trajectories with a normal off the ziggurat's fast path)."""
+    homes, tables = draw_homes
+    which, n, seed, cfg, horizon = CASES[case]
+    got = sampling.make_trajectories(homes[which], n, seed, cfg, horizon, tables=tables[which])
+    want = _one_at_a_time(homes[which], tables[which], n, seed, cfg, horizon)
+    for name, w in zip(("env", "objects", "dwell", "speed", "waypoint", "robot_start"), want):
+        np.testing.assert_array_equal(getattr(got, name), w, err_msg=name)
+        assert getattr(got, name).dtype == w.dtype, name
+
+
+@pytest.mark.parametrize("rejected", [(3,), None])
+def test_sampling_draws_through_positioned_generators(draw_homes, monkeypatch, rejected):
+    """With every 32-bit draw of these ranges taken for a rejection (``None``: all
+    ranges), the trajectories drawing one come from a generator positioned at their
+    words, the ones after them continue where it stopped: still draw for draw."""
+    homes, tables = draw_homes
+    threshold = draws.rejection_threshold
+    monkeypatch.setattr(
+        draws, "rejection_threshold", lambda k: 2**32 if k > 1 and (rejected is None or k in rejected) else threshold(k)
+    )
+    got = sampling.make_trajectories(homes, 90, 4, Sampling(), 600.0, tables=tables)
+    want = _one_at_a_time(homes, tables, 90, 4, Sampling(), 600.0)
+    for name, w in zip(("env", "objects", "dwell", "speed", "waypoint", "robot_start"), want):
+        np.testing.assert_array_equal(getattr(got, name), w, err_msg=name)
 
 
 def test_same_seed_same_trajectories_other_seed_differs(envs, traj):
