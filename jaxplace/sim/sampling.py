@@ -264,14 +264,20 @@ def _walk(homes: list[_Home], n: int, seed: int, sampling: Sampling, cum0, cum_r
     words = draws.Words(rng_for(seed, "test"))
     lo, n_len = sampling.min_objects, sampling.max_objects - sampling.min_objects + 1
     thr_len = draws.rejection_threshold(n_len)
-    top = NUM_CLASSES - 1
-    thr = [draws.rejection_threshold(k) for k in range(max(len(c) for h in homes for c in h.by_class) + 1)]
+    # per home and class (``bisect`` gives 0 .. NUM_CLASSES; the last is taken as NUM_CLASSES - 1):
+    # its objects, their count and rejection threshold, the transition's cumulative row and total
+    chains = [
+        [
+            (h.by_class[c], len(h.by_class[c]), draws.rejection_threshold(len(h.by_class[c])), cum_rows[c], cum_rows[c][-1])
+            for c in [*range(NUM_CLASSES), NUM_CLASSES - 1]
+        ]
+        for h in homes
+    ]
     n_env = len(homes)
     n_wp = [h.n_waypoints for h in homes]
     thr_wp = [draws.rejection_threshold(k) for k in n_wp]
     n_start = [len(h.start_cells) for h in homes]
     thr_start = [draws.rejection_threshold(k) for k in n_start]
-    by_class = [h.by_class for h in homes]
     mu, sigma = lognormal_params(sampling)
     margin = 8 * sampling.max_objects * 201 + 16  # words a trajectory can use without leaving the common paths
     length = np.zeros(n, np.int64)
@@ -316,12 +322,10 @@ def _walk(homes: list[_Home], n: int, seed: int, sampling: Sampling, cum0, cum_r
         if ok:
             cls = bisect.bisect_right(cum0, dbl[p])
             p += 1
-            cands_of = by_class[e]
+            chain = chains[e]
+            last = -1
             for _ in range(200 * n_obj):
-                if cls > top:
-                    cls = top
-                cands = cands_of[cls]
-                nc = len(cands)
+                cands, nc, th, row, total = chain[cls]
                 if nc:
                     if nc > 1:
                         if hv >= 0:
@@ -329,18 +333,18 @@ def _walk(homes: list[_Home], n: int, seed: int, sampling: Sampling, cum0, cum_r
                         else:
                             u, hv, hs, p = half[2 * p], half[2 * p + 1], 2 * p + 1, p + 1
                         m = u * nc
-                        if (m & draws.MASK32) < thr[nc]:
+                        if (m & draws.MASK32) < th:
                             ok = False
                             break
                         o = cands[m >> 32]
                     else:
                         o = cands[0]
-                    if not objs or o != objs[-1]:
+                    if o != last:
                         objs.append(o)
+                        last = o
                         if len(objs) == n_obj:
                             break
-                row = cum_rows[cls]
-                cls = bisect.bisect_right(row, dbl[p] * row[-1])
+                cls = bisect.bisect_right(row, dbl[p] * total)
                 p += 1
             else:
                 raise ValueError(
