@@ -14,7 +14,7 @@ What each ``Generator`` method consumes (numpy 1.26 to 2.4, ``distributions.c`` 
   buffered, else splits a new word (its low half now, its high half buffered). Draws of
   64 bits leave the buffer alone;
 - ``normal`` and ``lognormal``: per value, one word on the ziggurat's fast path
-  (``normal_fast``; 99 % of words), value ``rabs * WI[idx]`` with its sign, then
+  (99 % of words), value ``rabs * WI[idx]`` with its sign, then
   ``loc + scale * x`` (and ``exp``); more words, data-dependent, otherwise. Those are
   never emulated: a caller positions a real generator there (``generator_at``) and
   reads back where it ended (``position_after``).
@@ -25,6 +25,8 @@ indices, 32-bit halves are numbered ``2 p`` (low) and ``2 p + 1`` (high).
 """
 
 from __future__ import annotations
+
+import sys
 
 import numpy as np
 
@@ -44,15 +46,17 @@ class Words:
     """The raw outputs of a PCG64 generator from its current state on (module doc),
     grown on demand (``grow``), with the draws they make, for all words at once:
 
+    - ``raw`` uint64 [M]: the outputs;
     - ``double`` float64 [M]: ``random()`` of each word;
     - ``half`` uint32 [2 M]: the 32-bit halves (low, high, low, ...);
-    - ``normal_x`` float64 [M]: the standard normal of a word on the ziggurat's fast
-      path, 0 elsewhere; ``slow_before`` int32 [M + 1]: how many of the words before
-      each position are off that path.
+    - ``slow_before`` int32 [M + 1]: how many of the words before each position are
+      off the ziggurat's fast path (as the first word of a normal);
+      ``normal(positions)``: the standard normal of words on it.
 
+    Arrays are views of buffers that ``grow`` may replace: take them again after it.
     The generator itself is not moved (the words come from a copy of its state)."""
 
-    def __init__(self, generator: np.random.Generator, chunk: int = 1 << 16):
+    def __init__(self, generator: np.random.Generator, size_hint: int = 1 << 16):
         state = generator.bit_generator.state
         if state.get("bit_generator") != "PCG64":
             raise TypeError(f"draws.Words: needs a PCG64 generator, not {state.get('bit_generator')}")
@@ -62,7 +66,6 @@ class Words:
         self.inc = int(state["state"]["inc"])
         self._source = np.random.PCG64()
         self._source.state = state
-        self._chunk = int(chunk)
         self._scratch = np.random.Generator(np.random.PCG64(0))
         self._at = (0, self.start)
         self._jumps = []  # (a, c): 2**k steps of the LCG are s -> a s + c
@@ -70,33 +73,56 @@ class Words:
         for _ in range(64):
             self._jumps.append((a, c))
             a, c = (a * a) & MASK128, (a * c + c) & MASK128
-        self.raw = np.zeros(0, np.uint64)
-        self.double = np.zeros(0, np.float64)
-        self.half = np.zeros(0, np.uint32)
-        self.normal_x = np.zeros(0, np.float64)
-        self.slow_before = np.zeros(1, np.int32)
+        self.size = 0  # words held
+        self._raw = np.zeros(0, np.uint64)
+        self._double = np.zeros(0, np.float64)
+        self._slow = np.zeros(1, np.int32)
+        self._hint = max(int(size_hint), 1)
 
     @property
-    def size(self) -> int:
-        """Words held."""
-        return len(self.raw)
+    def raw(self) -> np.ndarray:
+        return self._raw[: self.size]
+
+    @property
+    def double(self) -> np.ndarray:
+        return self._double[: self.size]
+
+    @property
+    def half(self) -> np.ndarray:
+        if sys.byteorder == "little":
+            return self._raw[: self.size].view(np.uint32)
+        out = np.empty(2 * self.size, np.uint32)
+        out[0::2], out[1::2] = self.raw & np.uint64(MASK32), self.raw >> np.uint64(32)
+        return out
+
+    @property
+    def slow_before(self) -> np.ndarray:
+        return self._slow[: self.size + 1]
+
+    def normal(self, positions: np.ndarray) -> np.ndarray:
+        """The standard normal of the words at ``positions`` (on the fast path), float64."""
+        return standard_normal(self._raw[positions])[1]
 
     def grow(self, size: int) -> None:
-        """Hold at least ``size`` words (at least doubling, so that growing costs
-        linear time)."""
+        """Hold at least ``size`` words (the buffers at least doubling when full, so
+        that growing costs linear time)."""
         if size <= self.size:
             return
-        w = self._source.random_raw(max(self._chunk, size - self.size, self.size))
-        half = np.empty(2 * len(w), np.uint32)
-        half[0::2] = (w & np.uint64(MASK32)).astype(np.uint32)
-        half[1::2] = (w >> np.uint64(32)).astype(np.uint32)
-        fast, x = standard_normal(w)
-        slow = np.cumsum(~fast, dtype=np.int32) + self.slow_before[-1]
-        self.raw = np.concatenate([self.raw, w])
-        self.double = np.concatenate([self.double, (w >> np.uint64(11)).astype(np.float64) * 2.0**-53])
-        self.half = np.concatenate([self.half, half])
-        self.normal_x = np.concatenate([self.normal_x, x])
-        self.slow_before = np.concatenate([self.slow_before, slow])
+        capacity = len(self._raw)
+        if size > capacity:
+            capacity = max(size, 2 * capacity, self._hint)
+            for name in ("_raw", "_double", "_slow"):
+                old = getattr(self, name)
+                new = np.empty(capacity + (name == "_slow"), old.dtype)
+                new[: len(old)] = old
+                setattr(self, name, new)
+        n = self.size
+        size = max(size, min(capacity, n + self._hint))
+        w = self._source.random_raw(size - n)
+        self._raw[n:size] = w
+        self._double[n:size] = (w >> np.uint64(11)).astype(np.float64) * 2.0**-53
+        self._slow[n + 1 : size + 1] = np.cumsum(~standard_normal(w)[0], dtype=np.int32) + self._slow[n]
+        self.size = size
 
     def state_at(self, p: int) -> int:
         """The 128-bit LCG state after ``p`` words: jumped ahead by powers of two
@@ -122,12 +148,16 @@ class Words:
         self._scratch.bit_generator.state = self._state(s, buffered)
         return self._scratch, s
 
-    def position_after(self, generator: np.random.Generator, p: int, s: int, limit: int = 1 << 20) -> tuple[int, int]:
-        """Where a generator from ``generator_at(p)`` (LCG state ``s``) stands now:
-        (its word position, the 32-bit half it holds or -1). Steps the LCG from ``s``
-        until it meets the generator's state: linear in the words it drew."""
+    def position_after(
+        self, generator: np.random.Generator, p: int, s: int, least: int = 0, limit: int = 1 << 20
+    ) -> tuple[int, int]:
+        """Where a generator from ``generator_at(p)`` (LCG state ``s``) stands now,
+        having drawn at least ``least`` words: (its word position, the 32-bit half it
+        holds or -1). Steps the LCG from there until it meets the generator's state:
+        linear in the words it drew beyond ``least``."""
         state = generator.bit_generator.state
-        target, q = int(state["state"]["state"]), p
+        q = p + least
+        target, s = int(state["state"]["state"]), self.state_at(q) if least else s
         while s != target:
             s, q = (s * MULTIPLIER + self.inc) & MASK128, q + 1
             if q - p > limit:

@@ -261,7 +261,7 @@ def _walk(homes: list[_Home], n: int, seed: int, sampling: Sampling, cum0, cum_r
     words instead of calling the generator. It evaluates what decides how many words
     follow (the number of objects, the class chain and its object choices, whether a
     normal leaves the fast path, a 32-bit rejection) and records positions only."""
-    words = draws.Words(rng_for(seed, "test"))
+    words = draws.Words(rng_for(seed, "test"), size_hint=48 * n + 4096)  # about 40 words a trajectory
     lo, n_len = sampling.min_objects, sampling.max_objects - sampling.min_objects + 1
     thr_len = draws.rejection_threshold(n_len)
     # per home and class (``bisect`` gives 0 .. NUM_CLASSES; the last is taken as NUM_CLASSES - 1):
@@ -356,7 +356,7 @@ def _walk(homes: list[_Home], n: int, seed: int, sampling: Sampling, cum0, cum_r
             if slow[p + 2 * n_obj] != slow[p]:
                 g, s = words.generator_at(p)
                 drawn[i] = (g.normal(sampling.speed_mean, sampling.speed_std, n_obj), g.lognormal(mu, sigma, n_obj))
-                p, _ = words.position_after(g, p, s)
+                p, _ = words.position_after(g, p, s, least=2 * n_obj)
                 normal_at[i] = -1
                 if p + margin > words.size:
                     words.grow(p + margin)
@@ -419,9 +419,9 @@ def _assemble(walk: _Walk, homes: list[_Home], n: int, seed: int, sampling: Samp
         return np.clip(at, 0, words.size - 1)
 
     at = np.maximum(walk.normal_at, 0)[:, None]
-    speed = sampling.speed_mean + sampling.speed_std * words.normal_x[word(at + col)]
+    speed = sampling.speed_mean + sampling.speed_std * words.normal(word(at + col))
     mu, sigma = lognormal_params(sampling)
-    z = mu + sigma * words.normal_x[word(at + length[:, None] + col)]
+    z = mu + sigma * words.normal(word(at + length[:, None] + col))
     dwell = np.ones_like(z)
     dwell[valid] = list(map(math.exp, z[valid].tolist()))  # libm's exp, as numpy's lognormal
     for i, values in walk.drawn.items():  # normals a positioned generator drew

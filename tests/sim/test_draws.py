@@ -66,7 +66,7 @@ def test_words_give_the_generators_draws():
         else:
             x = rng.standard_normal()
             if words.slow_before[p + 1] == words.slow_before[p]:
-                assert x == words.normal_x[p]
+                assert x == words.normal(np.array([p]))[0]
                 p += 1
             else:  # off the fast path: a positioned generator draws it and says where it ended
                 g, s = words.generator_at(p)
