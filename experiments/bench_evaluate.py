@@ -53,9 +53,10 @@ def main(argv=None) -> int:
     machine = record()
     stage_runs = []
     for _ in range(max(args.stage_runs, 1)):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         su = pipeline.setup(None, args.trajectories, args.seed)
-        stage_runs.append({**su.timing_s, "total": round(time.perf_counter() - t0, 3)})
+        total = round(time.perf_counter() - t0, 3)
+        stage_runs.append({**su.timing_s, "total": total, "total_cpu": round(time.process_time() - c0, 3)})
     t_traj = t_import + stage_runs[0]["total"]
     protocol, world, traj = su.protocol, su.world, su.trajectories
     sims = []
@@ -104,6 +105,7 @@ def main(argv=None) -> int:
         print(f"| {label} |" + "".join(f" {r[k]} |" for r in stage_runs))
     print("| trajectories |" + "".join(f" {r['trajectories']} |" for r in stage_runs))
     print("| before the simulation |" + "".join(f" {r['total']} |" for r in stage_runs))
+    print("| ... its CPU time (all threads) |" + "".join(f" {r['total_cpu']} |" for r in stage_runs))
     for i, x in enumerate(s["simulation_runs"]):
         print(f"| simulation run {i + 1}{' (incl. compilation)' if i == 0 else ''} | {x} |")
     print(f"| **total, first run** | **{s['total_first_run']}** |")

@@ -16,7 +16,9 @@
 #   loop      issue "MJX robots": closed loop, MJX against kinematic robots (section 5)
 #   sweep     section 4: 16 combinations vmapped against one after another, 8 homes
 #   plain     section 7: public entry points called plainly against jitted
-#   evaluate  issue "scale-out": evaluate, 100,000 trajectories, one GPU (section 3/8)
+#   evaluate  issue "scale-out": evaluate, 100,000 trajectories, one GPU (section 3/8); the stages
+#             before the simulation (world tables, Q-learning, trajectories) twice: with compilation
+#             and compiled (issue 25 item 3)
 #   physics   issue "MJX robots": MJX robot steps/s against C MuJoCo (section 5)
 #   tune      issue "tune": optimiser steps/s at 64, 256, 1,024 trajectories (section 6)
 #   core      issue 25 item 6: the planner core on this code (bench_geodesic parts 2-3: maps/s
@@ -42,7 +44,7 @@ run() {
     echo "=== $name: exit $rc $(date +%T)"
 }
 
-run 90 evaluate python3 experiments/bench_evaluate.py --trajectories 100000 --chunk 50000 --repeat 2 \
+run 100 evaluate python3 experiments/bench_evaluate.py --trajectories 100000 --chunk 50000 --repeat 2 --stage-runs 2 \
     --out "$out/bench_evaluate_gpu_100k.json"
 run 240 loop python3 experiments/bench_mjx.py --skip physics,backend --trajectories 16384 --chunk 16384 \
     --max-time 600 --substeps 4,1 --repeat 2 --out "$out/bench_mjx_gpu_loop.json"
