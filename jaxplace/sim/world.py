@@ -280,12 +280,6 @@ def pair_tables(frees: list[np.ndarray], cells: list[np.ndarray], resolutions, s
     return _pair_tables(np.stack(frees), src.reshape(len(frees), n_chunks, PAIR_BATCH, 2), at, count, res)
 
 
-def pair_table(free: np.ndarray, cells: np.ndarray, resolution: float, size: int) -> np.ndarray:
-    """All-pairs geodesic metres between ``cells`` (free) of one map, padded to
-    ``[size, size]`` with inf (``pair_tables``; host float32)."""
-    return np.asarray(pair_tables([free], [cells], [resolution], size)[0])
-
-
 def _cells_and_index(free: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     cells = np.argwhere(free).astype(np.int32)  # row-major
     index = np.full(free.shape, -1, np.int32)
