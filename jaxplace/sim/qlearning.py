@@ -197,9 +197,6 @@ def _model(env: Environment, values: np.ndarray, cost: np.ndarray, prior: np.nda
     return QModel(values[: env.num_objects, :h, :w], cost[:h, :w], prior)
 
 
-_goal_values_all = jax.jit(jax.vmap(goal_values))
-
-
 def learn_all(
     envs: Sequence[Environment],
     world,
@@ -208,9 +205,9 @@ def learn_all(
     sampling: Sampling = Sampling(),
 ) -> list[QModel]:
     """``learn`` on every environment of ``world`` (the same training sequences on each
-    map), the maps together: their shortest-path steps in one compiled call, their
-    goal values in another (``goal_values`` of each map, batched; a map's values do
-    not depend on the others' or on the goals' padding)."""
+    map): the world's tables fetched once, each map's shortest-path steps and goal
+    values by one compiled program for all maps (the goals padded to one count: a
+    goal's values do not depend on the others')."""
     from jaxplace.formats.environment import waypoints_of
     from jaxplace.sim.sampling import training_paths
     from jaxplace.sim.world import all_host_tables, all_step_tables
@@ -222,10 +219,10 @@ def learn_all(
         _inputs(e, t, training_paths(e, None, t, sequences, seed, sampling, steps=st), KAPPA, SMOOTH, size)
         for e, t, st in zip(envs, tables, steps)
     ]
-    free, cost, goals = (np.stack(x) for x in list(zip(*parts))[:3])
-    res = np.asarray([e.resolution for e in envs], np.float32)
-    values = np.asarray(_goal_values_all(free, cost, goals, res))
-    return [_model(e, v, c, prior) for e, v, (_, c, _, prior) in zip(envs, values, parts)]
+    return [
+        _model(e, np.asarray(goal_values(free, cost, goals, np.float32(e.resolution))), cost, prior)
+        for e, (free, cost, goals, prior) in zip(envs, parts)
+    ]
 
 
 def stack_values(models: Sequence[QModel], shape: tuple[int, int], k: int) -> tuple[np.ndarray, np.ndarray]:

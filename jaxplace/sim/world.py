@@ -26,7 +26,6 @@ simulator can ``vmap`` over trajectories with one ``EnvWorld`` shared.
 
 from __future__ import annotations
 
-import functools
 import math
 import time
 from typing import NamedTuple
@@ -133,12 +132,9 @@ def step_towards(w: EnvWorld, cell: Int[Array, "2"], target: Int[Array, "2"]) ->
     return jnp.where(ok, first, -1)
 
 
-def _steps_one(w: EnvWorld, targets: Int[Array, "S 2"]) -> Int[Array, "S F"]:
+@jax.jit
+def _step_tables(w: EnvWorld, targets: Int[Array, "S 2"]) -> Int[Array, "S F"]:
     return jax.vmap(lambda t: jax.vmap(lambda c: step_towards(w, c, t))(w.free_cells))(targets)
-
-
-_step_tables = jax.jit(_steps_one)
-_step_tables_all = jax.jit(jax.vmap(_steps_one))
 
 
 def step_tables(w: EnvWorld, targets) -> np.ndarray:
@@ -149,15 +145,19 @@ def step_tables(w: EnvWorld, targets) -> np.ndarray:
 
 def all_step_tables(world: World, targets: list) -> list[np.ndarray]:
     """``step_tables`` of every environment ``e`` of ``world`` towards its
-    ``targets[e]`` [S_e, 2], in one compiled call (the targets padded to one count
-    with a cell off the grid, whose rows are dropped)."""
+    ``targets[e]`` [S_e, 2]: the leaves ``step_towards`` reads fetched once, then one
+    compiled call per environment (the targets padded to one count with a cell off the
+    grid, whose rows are dropped: one program for all)."""
     targets = [np.asarray(t, np.int32).reshape(-1, 2) for t in targets]
     size = max(1, max(len(t) for t in targets))
-    padded = np.full((len(targets), size, 2), -1, np.int32)
+    leaves = {k: np.asarray(getattr(world, k)) for k in ("resolution", "cell_index", "free_cells", "neighbours", "pair_dist")}
+    out = []
     for e, t in enumerate(targets):
-        padded[e, : len(t)] = t
-    steps = np.asarray(_step_tables_all(world, padded))
-    return [steps[e, : len(t)] for e, t in enumerate(targets)]
+        w = EnvWorld(*([None] * len(EnvWorld._fields)))._replace(**{k: v[e] for k, v in leaves.items()})
+        padded = np.full((size, 2), -1, np.int32)
+        padded[: len(t)] = t
+        out.append(np.asarray(_step_tables(w, padded))[: len(t)])
+    return out
 
 
 class HostTables(NamedTuple):
@@ -227,13 +227,7 @@ def neighbour_table(
     return np.where(allowed, target, -1).astype(np.int32)
 
 
-@functools.partial(jax.jit, static_argnames=("max_steps", "snap_cells", "how"))
-def _prepare_all(scenes: Scene, config: FieldConfig, *, max_steps: int, snap_cells: int, how) -> tuple[Fields, Array]:
-    """``prepare`` of every scene of a batch [E, ...], one after another in one
-    compiled call (``lax.map``: each scene as ``prepare`` computes it alone), and the
-    goal values ``distance_values`` of its fields."""
-    fields = jax.lax.map(lambda sc: prepare(sc, config, max_steps=max_steps, snap_cells=snap_cells, how=how), scenes)
-    return fields, distance_values(fields.dist)
+_prepare = jax.jit(prepare, static_argnames=("max_steps", "snap_cells", "how"))
 
 
 def _pair_chunks(free: Array, sources: Array, cells: Array) -> Array:
@@ -249,35 +243,29 @@ def _pair_chunks(free: Array, sources: Array, cells: Array) -> Array:
 
 
 @jax.jit
-def _pair_tables(free: Array, sources: Array, cells: Array, count: Array, resolution: Array) -> Array:
-    """Every environment's table [E, N, N] (metres; inf beyond its ``count`` [E] cells)
-    from ``free`` [E, H, W], ``sources`` [E, C, B, 2] and ``cells`` [E, N, 2]
-    (``_pair_chunks``), the environments one after another in one call."""
-    n = cells.shape[1]
-
-    def one(x):
-        free, sources, cells, count, resolution = x
-        d = _pair_chunks(free, sources, cells)[:n]
-        inside = jnp.arange(n) < count
-        return jnp.where(inside[:, None] & inside[None, :], d * resolution, jnp.inf)
-
-    return jax.lax.map(one, (free, sources, cells, count, resolution))
+def _pair_table(free: Array, sources: Array, cells: Array, count: Array, resolution: Array) -> Array:
+    """One map's table [N, N] (metres; inf beyond its ``count`` cells) from ``free``
+    [H, W], ``sources`` [C, B, 2] and ``cells`` [N, 2] (``_pair_chunks``)."""
+    n = cells.shape[0]
+    d = _pair_chunks(free, sources, cells)[:n]
+    inside = jnp.arange(n) < count
+    return jnp.where(inside[:, None] & inside[None, :], d * resolution, jnp.inf)
 
 
-def pair_tables(frees: list[np.ndarray], cells: list[np.ndarray], resolutions, size: int) -> Array:
+def pair_tables(frees: list[np.ndarray], cells: list[np.ndarray], resolutions, size: int) -> np.ndarray:
     """All-pairs geodesic metres between each map's ``cells`` (free), each padded to
-    ``[size, size]`` with inf: float32 [E, size, size] on the device. Exact: one
-    distance transform per source, ``PAIR_BATCH`` at a time, every map in one
-    compiled call."""
+    ``[size, size]`` with inf: float32 [E, size, size] (host). Exact: one distance
+    transform per source, ``PAIR_BATCH`` at a time, one compiled call per map (one
+    program for maps of one shape, however many)."""
     n_chunks = max(1, -(-size // PAIR_BATCH))  # static per world size: one compilation
-    src = np.full((len(frees), n_chunks * PAIR_BATCH, 2), -1, np.int32)
-    at = np.zeros((len(frees), size, 2), np.int32)
-    for e, c in enumerate(cells):
-        src[e, : len(c)] = c
-        at[e, : len(c)] = c
-    count = np.array([len(c) for c in cells], np.int32)
-    res = np.asarray(resolutions, np.float32)
-    return _pair_tables(np.stack(frees), src.reshape(len(frees), n_chunks, PAIR_BATCH, 2), at, count, res)
+    out = np.empty((len(frees), size, size), np.float32)
+    for e, (free, c, r) in enumerate(zip(frees, cells, resolutions)):
+        src = np.full((n_chunks * PAIR_BATCH, 2), -1, np.int32)
+        src[: len(c)] = c
+        at = np.zeros((size, 2), np.int32)
+        at[: len(c)] = c
+        out[e] = np.asarray(_pair_table(free, src.reshape(n_chunks, PAIR_BATCH, 2), at, len(c), np.float32(r)))
+    return out
 
 
 def _cells_and_index(free: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -295,7 +283,7 @@ def distance_tables(envs: list[Environment], shape: tuple[int, int] | None = Non
     frees = [pad_grid(env.free, (h, w)) for env in envs]
     cells, index = zip(*(_cells_and_index(f) for f in frees))
     size = max(len(c) for c in cells)
-    pairs = np.asarray(pair_tables(frees, list(cells), [e.resolution for e in envs], size))
+    pairs = pair_tables(frees, list(cells), [e.resolution for e in envs], size)
     return [HostTables(i, p[: len(c), : len(c)], float(e.resolution)) for e, c, i, p in zip(envs, cells, index, pairs)]
 
 
@@ -303,6 +291,9 @@ def distance_values(fields_dist: Array) -> Array:
     """Goal values ``-d_j(X)`` (the optimal values of a unit-speed walker with step
     cost = length), used for the Q-learning baseline until learned values are set."""
     return jnp.where(jnp.isfinite(fields_dist), -fields_dist, -jnp.inf)
+
+
+_distance_values = jax.jit(distance_values)
 
 
 def build_world(
@@ -316,7 +307,9 @@ def build_world(
     how: geodesic.Relaxation = geodesic.DEFAULT_RELAXATION,
 ) -> tuple[World, WorldInfo]:
     """Pad ``envs`` (with their waypoints, ``formats.environment.waypoints_of``) into
-    one batched ``World``.
+    one batched ``World``: each map's fields and all-pairs table by one compiled call
+    (the same program for every map of these padded shapes), the rest on the host, the
+    world put on the device at once.
 
     ``help``: h per class (default SPEC 3) for objects whose environment gives no
     flag of their own; ``shape`` / ``num_objects`` / ``num_free`` force larger
@@ -351,7 +344,8 @@ def build_world(
         qp[: env.num_objects] = -np.log(max(env.num_objects, 1))
         q_prior.append(qp)
     scenes = Scene(*(np.stack(x) for x in zip(*scenes)))
-    fields, q_values = _prepare_all(scenes, field_config, how=how, **sizes)
+    per_map = [_prepare(Scene(*(x[e] for x in scenes)), field_config, how=how, **sizes) for e in range(len(envs))]
+    fields = Fields(*(np.stack([np.asarray(x) for x in leaf]) for leaf in zip(*per_map)))
     frees = list(scenes.free)
     cells, index = zip(*(_cells_and_index(fr) for fr in frees))
     allowed = np.asarray(_allowed_moves(scenes.free))  # [E, 8, H, W]
@@ -372,11 +366,12 @@ def build_world(
         neighbours=np.stack(
             [pad_axis(neighbour_table(fr, i, c, a), 0, f, -1) for fr, i, c, a in zip(frees, index, cells, allowed)]
         ),
-        pair_dist=None,
-        q_values=None,
+        pair_dist=pairs,
+        q_values=None,  # set below, from the fields on the device
         q_log_prior=np.stack(q_prior),
     )
-    world = jax.device_put(host)._replace(fields=fields, pair_dist=pairs, q_values=q_values)
+    world = jax.device_put(host._replace(fields=fields))
+    world = world._replace(q_values=_distance_values(world.fields.dist))
     info = WorldInfo(
         names=tuple(e.name for e in envs),
         shape=(h, w),
