@@ -210,7 +210,7 @@ def make_trajectories(
     trajectory's draws fall in the generator's raw words (``draws.Words``; the class
     chain and the 32-bit draws are walked there), then every value is computed for all
     trajectories at once. A trajectory whose draws leave the generator's common paths
-    (a normal off the ziggurat's fast path, a rejected 32-bit draw, about one in ten)
+    (a normal off the ziggurat's fast path: about one in five; a rejected 32-bit draw)
     has those draws made by a generator positioned at its words."""
     homes, cum0, cum_rows = _homes(envs, n, sampling, tables, model)
     walk = _walk(homes, n, seed, sampling, cum0, cum_rows)
