@@ -15,7 +15,8 @@ Usage::
 
 ``--repeat 2`` runs the simulation a second time on the same trajectories, so the
 second figure excludes compilation; ``--repeat 0`` runs none. ``--stage-runs 2`` runs
-the stages before the simulation a second time in the same process: its figures are
+the stages before the simulation a second time in the same process (with the
+evaluation's in-process memo of world tables emptied first): its figures are
 what the stages' compiled programs and host work cost without compilation (the cost
 of a run whose programs come from the persistent compilation cache, less the cache's
 loading). Prints a Markdown table; ``--out`` writes JSON.
@@ -53,6 +54,8 @@ def main(argv=None) -> int:
     machine = record()
     stage_runs = []
     for _ in range(max(args.stage_runs, 1)):
+        if hasattr(pipeline, "TABLES"):  # the in-process memo of world tables and baselines: measure them
+            pipeline.TABLES.clear()
         t0, c0 = time.perf_counter(), time.process_time()
         su = pipeline.setup(None, args.trajectories, args.seed)
         total = round(time.perf_counter() - t0, 3)
