@@ -26,7 +26,10 @@ A log is a CSV file (``#`` comment lines and blank lines skipped) with the colum
 * ``split``: the trajectories that begin before a time, and the others (training
   and test data).
 
-Every error names the file, the line and the field.
+Every error names the file, the line and the field. Before a log is parsed its lines
+after the first are counted: more than ``max_rows`` (``MAX_ROWS`` by default; ``convert-log
+--max-rows``), or more than half the available memory at ``BYTES_PER_ROW`` each, is
+refused (``formats.memory``; ``tables.BYTES_PER_ROW``).
 """
 
 from __future__ import annotations
@@ -44,6 +47,9 @@ from jaxplace.formats.trajectories import Recorded
 LOG_COLUMNS = ("start", "end", "object")
 #: Default gap that starts a new trajectory, minutes.
 DEFAULT_GAP_MIN = 5.0
+#: Most lines of a log read by default (``convert-log --max-rows``): years of a home's
+#: sensor events (the MIT data's two weeks are a few thousand).
+MAX_ROWS = 1_000_000
 
 
 class Use(NamedTuple):
@@ -127,11 +133,12 @@ def parse_log(text: str, env, file: str = "<log>") -> tuple[list[Use], str, obje
     return uses, kind, origin
 
 
-def load_log(path, env) -> tuple[list[Use], str, object]:
-    """``parse_log`` of a file."""
-    from jaxplace.formats.files import read_text
+def load_log(path, env, max_rows: int = MAX_ROWS) -> tuple[list[Use], str, object]:
+    """``parse_log`` of a file, its lines counted and sized first (module doc)."""
+    from jaxplace.formats.tables import read_table_text
 
-    return parse_log(read_text(path), env, str(path))
+    text = read_table_text(path, max_rows, "rows (lines after the first)", "--max-rows")
+    return parse_log(text, env, str(path))
 
 
 def segments(uses: Sequence[Use], gap_s: float) -> list[list[Use]]:
@@ -206,6 +213,7 @@ def split_paths(out) -> tuple[Path, Path]:
 __all__ = [
     "DEFAULT_GAP_MIN",
     "LOG_COLUMNS",
+    "MAX_ROWS",
     "Converted",
     "Use",
     "convert",
