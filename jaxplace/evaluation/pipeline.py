@@ -88,11 +88,11 @@ def _world_and_baseline(env_list, protocol: Protocol, training_seqs, seed: int):
     import jax
 
     from jaxplace.sim import qlearning
-    from jaxplace.sim.world import build_world, host_tables, with_goal_values
+    from jaxplace.sim.world import all_host_tables, build_world, with_goal_values
 
     t0 = time.perf_counter()
     world, _ = build_world(env_list, field_config=protocol.fields)
-    tables = [host_tables(world, e) for e in range(len(env_list))]
+    tables = all_host_tables(world)
     jax.block_until_ready(world)
     t_world = time.perf_counter()
     qms = qlearning.learn_all(env_list, world, training_seqs, seed, protocol.sampling)

@@ -40,7 +40,7 @@ from jaxplace.base.padding import pad_axis, pad_grid
 from jaxplace.core import geodesic
 from jaxplace.core.interaction import NUM_CLASSES, default_help
 from jaxplace.core.params import FieldConfig
-from jaxplace.core.planner import Fields, Scene, make_scene, prepare, static_sizes
+from jaxplace.core.planner import Fields, Scene, prepare, static_sizes
 from jaxplace.core.utility import inverse_distance
 from jaxplace.formats.environment import Environment, padded_arrays, waypoints_of
 
@@ -143,6 +143,23 @@ def step_tables(w: EnvWorld, targets) -> np.ndarray:
     return np.asarray(_step_tables(w, jnp.asarray(targets, jnp.int32).reshape(-1, 2)))
 
 
+def all_step_tables(world: World, targets: list) -> list[np.ndarray]:
+    """``step_tables`` of every environment ``e`` of ``world`` towards its
+    ``targets[e]`` [S_e, 2]: the leaves ``step_towards`` reads fetched once, then one
+    compiled call per environment (the targets padded to one count with a cell off the
+    grid, whose rows are dropped: one program for all)."""
+    targets = [np.asarray(t, np.int32).reshape(-1, 2) for t in targets]
+    size = max(1, max(len(t) for t in targets))
+    leaves = {k: np.asarray(getattr(world, k)) for k in ("resolution", "cell_index", "free_cells", "neighbours", "pair_dist")}
+    out = []
+    for e, t in enumerate(targets):
+        w = EnvWorld(*([None] * len(EnvWorld._fields)))._replace(**{k: v[e] for k, v in leaves.items()})
+        padded = np.full((size, 2), -1, np.int32)
+        padded[: len(t)] = t
+        out.append(np.asarray(_step_tables(w, padded))[: len(t)])
+    return out
+
+
 class HostTables(NamedTuple):
     """One environment's tables as numpy arrays, for host-side code (sampling)."""
 
@@ -166,6 +183,13 @@ def host_tables(world: World, e: int) -> HostTables:
     )
 
 
+def all_host_tables(world: World) -> list[HostTables]:
+    """Every environment's distance tables on the host (``host_tables`` of each), each
+    array fetched from the device once."""
+    index, pair, res = np.asarray(world.cell_index), np.asarray(world.pair_dist), np.asarray(world.resolution)
+    return [HostTables(index[e], pair[e], float(res[e])) for e in range(len(res))]
+
+
 # --------------------------------------------------------------------------- building
 
 
@@ -185,14 +209,18 @@ def object_facing(free: np.ndarray, cells: np.ndarray) -> np.ndarray:
     return out
 
 
-_allowed_moves = jax.jit(grid.allowed_moves)
+_allowed_moves = jax.jit(jax.vmap(grid.allowed_moves))
 
 
-def neighbour_table(free: np.ndarray, index: np.ndarray, cells: np.ndarray) -> np.ndarray:
-    """Table row of each allowed move from each free cell (``grid.allowed_moves``),
-    -1 where not allowed. Int32 [F, 8]."""
+def neighbour_table(
+    free: np.ndarray, index: np.ndarray, cells: np.ndarray, allowed: np.ndarray | None = None
+) -> np.ndarray:
+    """Table row of each allowed move from each free cell (``grid.allowed_moves``,
+    ``allowed`` [8, H, W] if already computed), -1 where not allowed. Int32 [F, 8]."""
     h, w = free.shape
-    allowed = np.asarray(_allowed_moves(jnp.asarray(free)))[:, cells[:, 0], cells[:, 1]].T  # [F, 8]
+    if allowed is None:
+        allowed = np.asarray(_allowed_moves(jnp.asarray(free)[None]))[0]
+    allowed = allowed[:, cells[:, 0], cells[:, 1]].T  # [F, 8]
     rr = cells[:, 0:1] + grid.NEIGHBOURS[None, :, 0]
     cc = cells[:, 1:2] + grid.NEIGHBOURS[None, :, 1]
     target = index[np.clip(rr, 0, h - 1), np.clip(cc, 0, w - 1)]
@@ -202,10 +230,9 @@ def neighbour_table(free: np.ndarray, index: np.ndarray, cells: np.ndarray) -> n
 _prepare = jax.jit(prepare, static_argnames=("max_steps", "snap_cells", "how"))
 
 
-@jax.jit
-def _pair_rows(free: Array, sources: Array, cells: Array) -> Array:
-    """Cells [C*B] fields from ``sources`` [C, B, 2], read at ``cells`` [N, 2]: one
-    compiled call, the chunks mapped on the device (no host round trip per chunk)."""
+def _pair_chunks(free: Array, sources: Array, cells: Array) -> Array:
+    """Cells [C*B, N]: fields from ``sources`` [C, B, 2], read at ``cells`` [N, 2],
+    the chunks one after another on the device."""
 
     def chunk(src):
         d, _ = geodesic.distance_cells(free, src)
@@ -215,19 +242,37 @@ def _pair_rows(free: Array, sources: Array, cells: Array) -> Array:
     return rows.reshape((-1, cells.shape[0]))
 
 
-def pair_table(free: np.ndarray, cells: np.ndarray, resolution: float, size: int) -> np.ndarray:
-    """All-pairs geodesic metres between ``cells`` (free), padded to ``[size, size]``
-    with inf. Exact: one distance transform per source, ``PAIR_BATCH`` at a time."""
-    n = len(cells)
+@jax.jit
+def _pair_table(free: Array, sources: Array, cells: Array, count: Array, resolution: Array) -> Array:
+    """One map's table [N, N] (metres; inf beyond its ``count`` cells) from ``free``
+    [H, W], ``sources`` [C, B, 2] and ``cells`` [N, 2] (``_pair_chunks``)."""
+    n = cells.shape[0]
+    d = _pair_chunks(free, sources, cells)[:n]
+    inside = jnp.arange(n) < count
+    return jnp.where(inside[:, None] & inside[None, :], d * resolution, jnp.inf)
+
+
+def pair_tables(frees: list[np.ndarray], cells: list[np.ndarray], resolutions, size: int) -> np.ndarray:
+    """All-pairs geodesic metres between each map's ``cells`` (free), each padded to
+    ``[size, size]`` with inf: float32 [E, size, size] (host). Exact: one distance
+    transform per source, ``PAIR_BATCH`` at a time, one compiled call per map (one
+    program for maps of one shape, however many)."""
     n_chunks = max(1, -(-size // PAIR_BATCH))  # static per world size: one compilation
-    src = np.full((n_chunks * PAIR_BATCH, 2), -1, np.int32)
-    src[:n] = cells
-    at = np.zeros((size, 2), np.int32)
-    at[:n] = cells
-    d = np.asarray(_pair_rows(free, src.reshape(n_chunks, PAIR_BATCH, 2), at))
-    out = np.full((size, size), np.inf, np.float32)
-    out[:n, :n] = d[:n, :n] * np.float32(resolution)
+    out = np.empty((len(frees), size, size), np.float32)
+    for e, (free, c, r) in enumerate(zip(frees, cells, resolutions)):
+        src = np.full((n_chunks * PAIR_BATCH, 2), -1, np.int32)
+        src[: len(c)] = c
+        at = np.zeros((size, 2), np.int32)
+        at[: len(c)] = c
+        out[e] = np.asarray(_pair_table(free, src.reshape(n_chunks, PAIR_BATCH, 2), at, len(c), np.float32(r)))
     return out
+
+
+def _cells_and_index(free: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    cells = np.argwhere(free).astype(np.int32)  # row-major
+    index = np.full(free.shape, -1, np.int32)
+    index[cells[:, 0], cells[:, 1]] = np.arange(len(cells), dtype=np.int32)
+    return cells, index
 
 
 def distance_tables(envs: list[Environment], shape: tuple[int, int] | None = None) -> list[HostTables]:
@@ -235,20 +280,20 @@ def distance_tables(envs: list[Environment], shape: tuple[int, int] | None = Non
     ``build_world`` computes them (without the rest of the world)."""
     h = max(max(e.shape[0] for e in envs), shape[0] if shape else 0)
     w = max(max(e.shape[1] for e in envs), shape[1] if shape else 0)
-    out = []
-    for env in envs:
-        free = pad_grid(env.free, (h, w))
-        cells = np.argwhere(free).astype(np.int32)
-        index = np.full((h, w), -1, np.int32)
-        index[cells[:, 0], cells[:, 1]] = np.arange(len(cells), dtype=np.int32)
-        out.append(HostTables(index, pair_table(free, cells, env.resolution, len(cells)), float(env.resolution)))
-    return out
+    frees = [pad_grid(env.free, (h, w)) for env in envs]
+    cells, index = zip(*(_cells_and_index(f) for f in frees))
+    size = max(len(c) for c in cells)
+    pairs = pair_tables(frees, list(cells), [e.resolution for e in envs], size)
+    return [HostTables(i, p[: len(c), : len(c)], float(e.resolution)) for e, c, i, p in zip(envs, cells, index, pairs)]
 
 
 def distance_values(fields_dist: Array) -> Array:
     """Goal values ``-d_j(X)`` (the optimal values of a unit-speed walker with step
     cost = length), used for the Q-learning baseline until learned values are set."""
     return jnp.where(jnp.isfinite(fields_dist), -fields_dist, -jnp.inf)
+
+
+_distance_values = jax.jit(distance_values)
 
 
 def build_world(
@@ -262,7 +307,9 @@ def build_world(
     how: geodesic.Relaxation = geodesic.DEFAULT_RELAXATION,
 ) -> tuple[World, WorldInfo]:
     """Pad ``envs`` (with their waypoints, ``formats.environment.waypoints_of``) into
-    one batched ``World``.
+    one batched ``World``: each map's fields and all-pairs table by one compiled call
+    (the same program for every map of these padded shapes), the rest on the host, the
+    world put on the device at once.
 
     ``help``: h per class (default SPEC 3) for objects whose environment gives no
     flag of their own; ``shape`` / ``num_objects`` / ``num_free`` force larger
@@ -285,39 +332,46 @@ def build_world(
     f = max(max(counts), num_free or 0)
     sizes = static_sizes(field_config, [e.resolution for e in envs])
 
-    parts = []
+    scenes, facing, ohelp, wp_cell, wp_valid, q_prior = [], [], [], [], [], []
     for env, wp in zip(envs, waypoints):
         free, _, cell, cls, valid, _ = padded_arrays(env, (h, w), k)
-        facing = pad_axis(object_facing(free, env.obj_cell), 0, k, 0.0)
-        ohelp = pad_axis(env.help_flags(help_cls), 0, k, False)
-        cells = np.argwhere(free).astype(np.int32)  # row-major
-        index = np.full((h, w), -1, np.int32)
-        index[cells[:, 0], cells[:, 1]] = np.arange(len(cells), dtype=np.int32)
-        sc = make_scene(free, env.resolution, cell, cls, valid, ohelp.astype(np.int32))
-        fields = _prepare(sc, field_config, how=how, **sizes)
+        facing.append(pad_axis(object_facing(free, env.obj_cell), 0, k, 0.0))
+        ohelp.append(pad_axis(env.help_flags(help_cls), 0, k, False))
+        scenes.append((free, np.float32(env.resolution), cell, cls, valid, ohelp[-1].astype(np.int32)))
+        wp_cell.append(pad_axis(np.asarray(wp, np.int32).reshape(-1, 2), 0, p, 0))
+        wp_valid.append(pad_axis(np.ones(len(wp), bool), 0, p, False))
         qp = np.full(k, -np.inf, np.float32)
         qp[: env.num_objects] = -np.log(max(env.num_objects, 1))
-        parts.append(
-            EnvWorld(
-                free=jnp.asarray(free),
-                resolution=jnp.asarray(env.resolution, jnp.float32),
-                obj_cell=jnp.asarray(cell),
-                obj_class=jnp.asarray(cls),
-                obj_valid=jnp.asarray(valid),
-                obj_help=jnp.asarray(ohelp),
-                obj_facing=jnp.asarray(facing),
-                fields=fields,
-                wp_cell=jnp.asarray(pad_axis(np.asarray(wp, np.int32).reshape(-1, 2), 0, p, 0)),
-                wp_valid=jnp.asarray(pad_axis(np.ones(len(wp), bool), 0, p, False)),
-                cell_index=jnp.asarray(index),
-                free_cells=jnp.asarray(pad_axis(cells, 0, f, 0)),
-                neighbours=jnp.asarray(pad_axis(neighbour_table(free, index, cells), 0, f, -1)),
-                pair_dist=jnp.asarray(pair_table(free, cells, env.resolution, f)),
-                q_values=distance_values(fields.dist),
-                q_log_prior=jnp.asarray(qp),
-            )
-        )
-    world = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *parts)
+        q_prior.append(qp)
+    scenes = Scene(*(np.stack(x) for x in zip(*scenes)))
+    per_map = [_prepare(Scene(*(x[e] for x in scenes)), field_config, how=how, **sizes) for e in range(len(envs))]
+    fields = Fields(*(np.stack([np.asarray(x) for x in leaf]) for leaf in zip(*per_map)))
+    frees = list(scenes.free)
+    cells, index = zip(*(_cells_and_index(fr) for fr in frees))
+    allowed = np.asarray(_allowed_moves(scenes.free))  # [E, 8, H, W]
+    pairs = pair_tables(frees, list(cells), [e.resolution for e in envs], f)
+    host = EnvWorld(
+        free=scenes.free,
+        resolution=scenes.resolution,
+        obj_cell=scenes.obj_cell,
+        obj_class=scenes.obj_class,
+        obj_valid=scenes.obj_valid,
+        obj_help=np.stack(ohelp),
+        obj_facing=np.stack(facing).astype(np.float32),
+        fields=None,
+        wp_cell=np.stack(wp_cell),
+        wp_valid=np.stack(wp_valid),
+        cell_index=np.stack(index),
+        free_cells=np.stack([pad_axis(c, 0, f, 0) for c in cells]),
+        neighbours=np.stack(
+            [pad_axis(neighbour_table(fr, i, c, a), 0, f, -1) for fr, i, c, a in zip(frees, index, cells, allowed)]
+        ),
+        pair_dist=pairs,
+        q_values=None,  # set below, from the fields on the device
+        q_log_prior=np.stack(q_prior),
+    )
+    world = jax.device_put(host._replace(fields=fields))
+    world = world._replace(q_values=_distance_values(world.fields.dist))
     info = WorldInfo(
         names=tuple(e.name for e in envs),
         shape=(h, w),
@@ -361,9 +415,11 @@ __all__ = [
     "distance_tables",
     "env_world",
     "host_tables",
+    "all_host_tables",
     "index_of",
     "scene",
     "step_tables",
+    "all_step_tables",
     "step_towards",
     "table_dist",
     "with_goal_values",
