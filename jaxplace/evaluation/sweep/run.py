@@ -76,6 +76,44 @@ def layout(n_combinations: int, group_sizes: Sequence[int], chunk: int) -> Layou
     return Layout(1, math.ceil(largest / calls), calls)
 
 
+class Placement(NamedTuple):
+    """The trajectories of a batch of settings cut into compiled calls (``place``)."""
+
+    n: int  # trajectories
+    sub: object  # sim.world.World of the environments the trajectories use [E', ...] (not replicated)
+    mesh: object  # the local devices each call's trajectories are sharded over
+    layout: Layout
+    trajectory_calls: list  # batching calls of trajectory indices [E', per_env]
+    placed: list  # each trajectory call's inputs [E', per_env, ...], on the devices, shared by every block
+    blocks: list  # batching calls of setting indices, layout.per_call each (the last filled by repeating)
+
+
+def place(n_settings: int, world, trajectories, seed: int, dt: float, chunk: int, devices: int | None) -> Placement:
+    """Check ``trajectories`` against ``world``, keep the environments they use, and cut
+    ``n_settings`` settings x the trajectories into calls of at most ``chunk`` pairs
+    (``layout``), each call's trajectories grouped by environment, padded and sharded
+    over ``devices`` local devices: the batching that ``run_group`` (a sweep's
+    combinations) and ``tune.population`` (a population of candidates) share."""
+    n_env = int(world.free.shape[0])
+    check_trajectories(trajectories, n_env, dt)
+    env = np.asarray(trajectories.env)
+    n = int(env.shape[0])
+    keys = trajectory_keys(seed, n)
+    present = np.unique(env)
+    groups = [np.flatnonzero(env == e) for e in present]
+    sub = world if len(present) == n_env else jax.tree_util.tree_map(lambda x: x[jnp.asarray(present)], world)
+    mesh = devices_mod.local_mesh(devices)
+    lay = layout(n_settings, [len(g) for g in groups], chunk)
+    traj_calls = batching.group_calls(groups, devices_mod.padded_size(lay.per_env, mesh))
+    placed = []
+    for c in traj_calls:
+        trajs = trajectory_arrays(trajectories, c.index.reshape(-1), keys)
+        trajs = jax.tree_util.tree_map(lambda x, s=c.index.shape: x.reshape(s + x.shape[1:]), trajs)
+        placed.append(devices_mod.shard(trajs, mesh, axis=1) if mesh.size > 1 else trajs)
+    blocks = batching.chunk_calls(np.arange(n_settings), lay.per_call, fill="last")
+    return Placement(n, sub, mesh, lay, traj_calls, placed, blocks)
+
+
 def run_group(
     protocols: Sequence,
     world,
@@ -103,26 +141,11 @@ def run_group(
     sim = stack([p.sim.as_arrays() for p in protocols])
     static = fitted_static(base._replace(sim=sim), world, trajectories)
     pol = policies_mod.lookup(approaches)
-    n_env = int(world.free.shape[0])
-    check_trajectories(trajectories, n_env, static.dt)
-    env = np.asarray(trajectories.env)
-    n = int(env.shape[0])
-    keys = trajectory_keys(seed, n)
-    present = np.unique(env)
-    groups = [np.flatnonzero(env == e) for e in present]
-    sub = world if len(present) == n_env else jax.tree_util.tree_map(lambda x: x[jnp.asarray(present)], world)
-    mesh = devices_mod.local_mesh(devices)
-    lay = layout(len(protocols), [len(g) for g in groups], chunk)
-    if mesh.size > 1:
-        params, sim, model, sub = devices_mod.replicate((params, sim, model, sub), mesh)
-    traj_calls = batching.group_calls(groups, devices_mod.padded_size(lay.per_env, mesh))
-    placed = []  # each trajectory call's inputs on the devices [E, per_env, ...], shared by every block
-    for c in traj_calls:
-        trajs = trajectory_arrays(trajectories, c.index.reshape(-1), keys)
-        trajs = jax.tree_util.tree_map(lambda x, s=c.index.shape: x.reshape(s + x.shape[1:]), trajs)
-        placed.append(devices_mod.shard(trajs, mesh, axis=1) if mesh.size > 1 else trajs)
-    blocks = batching.chunk_calls(np.arange(len(protocols)), lay.per_call, fill="last")  # combinations per call
-    blocks = [b for b in blocks if skip is None or not all(skip(int(i)) for i in b.items)]
+    pl = place(len(protocols), world, trajectories, seed, static.dt, chunk, devices)
+    n, sub, traj_calls, placed = pl.n, pl.sub, pl.trajectory_calls, pl.placed
+    if pl.mesh.size > 1:
+        params, sim, model, sub = devices_mod.replicate((params, sim, model, sub), pl.mesh)
+    blocks = [b for b in pl.blocks if skip is None or not all(skip(int(i)) for i in b.items)]
     # one call per (block, trajectory call), in block order; the tag names both
     calls = [c._replace(tag=(b, t)) for b in blocks for t, c in enumerate(traj_calls)]
     taken = {}  # the settings of the block in flight (gathered once per block)
@@ -253,4 +276,4 @@ def run_sweep(
     return Sweep(rec, table, simulated, len(resume.done), files)
 
 
-__all__ = ["DEFAULT_CHUNK", "Layout", "Sweep", "layout", "run_group", "run_sweep", "simulate_grid", "stack"]
+__all__ = ["DEFAULT_CHUNK", "Layout", "Placement", "Sweep", "layout", "place", "run_group", "run_sweep", "simulate_grid", "stack"]

@@ -30,10 +30,10 @@ from jaxplace.base import devices as devices_mod
 from jaxplace.core.next_object import NextObject
 from jaxplace.core.params import Params
 from jaxplace.core.planner import Model
-from jaxplace.evaluation.sweep.run import layout
+from jaxplace.evaluation.sweep.run import place
 from jaxplace.evaluation.tune.space import TUNED
 from jaxplace.sim import policies as policies_mod
-from jaxplace.sim.driver import check_trajectories, fitted_static, trajectory_arrays, trajectory_keys, with_host_metrics
+from jaxplace.sim.driver import fitted_static, with_host_metrics
 from jaxplace.sim.dynamics import KINEMATIC, Dynamics
 from jaxplace.sim.loop import simulate_worlds
 from jaxplace.sim.settings import Protocol
@@ -96,26 +96,11 @@ def population_metrics(
     static = fitted_static(protocol, world, trajectories)
     sim = protocol.sim.as_arrays()
     pol = policies_mod.lookup(tuple(approaches))
-    n_env = int(world.free.shape[0])
-    check_trajectories(trajectories, n_env, static.dt)
-    env = np.asarray(trajectories.env)
-    n = int(env.shape[0])
-    keys = trajectory_keys(seed, n)
-    present = np.unique(env)
-    groups = [np.flatnonzero(env == e) for e in present]
-    sub = world if len(present) == n_env else jax.tree_util.tree_map(lambda x: x[jnp.asarray(present)], world)
-    mesh = devices_mod.local_mesh(devices)
-    lay = layout(n_cand, [len(g) for g in groups], chunk)
-    if mesh.size > 1:
-        sim, model, sub = devices_mod.replicate((sim, model, sub), mesh)
-    traj_calls = batching.group_calls(groups, devices_mod.padded_size(lay.per_env, mesh))
-    placed = []  # each trajectory call's inputs [E, per_env, ...], shared by every block of candidates
-    for c in traj_calls:
-        trajs = trajectory_arrays(trajectories, c.index.reshape(-1), keys)
-        trajs = jax.tree_util.tree_map(lambda x, s=c.index.shape: x.reshape(s + x.shape[1:]), trajs)
-        placed.append(devices_mod.shard(trajs, mesh, axis=1) if mesh.size > 1 else trajs)
-    blocks = batching.chunk_calls(np.arange(n_cand), lay.per_call, fill="last")
-    calls = [c._replace(tag=(b, t)) for b in blocks for t, c in enumerate(traj_calls)]
+    pl = place(n_cand, world, trajectories, seed, static.dt, chunk, devices)
+    n, sub, traj_calls, placed = pl.n, pl.sub, pl.trajectory_calls, pl.placed
+    if pl.mesh.size > 1:
+        sim, model, sub = devices_mod.replicate((sim, model, sub), pl.mesh)
+    calls = [c._replace(tag=(b, t)) for b in pl.blocks for t, c in enumerate(traj_calls)]
 
     def step(call, _):
         block, t = call.tag
