@@ -114,6 +114,26 @@ def place(n_settings: int, world, trajectories, seed: int, dt: float, chunk: int
     return Placement(n, sub, mesh, lay, traj_calls, placed, blocks)
 
 
+def run_blocks(pl: Placement, blocks: list, step: Callable, dt: float, ahead: int):
+    """Run every (block of settings, trajectory call) of ``pl`` through ``step(call, _)``
+    (``batching.dispatch``; ``call.tag`` is ``(block, t)``), ``ahead`` calls in flight,
+    and yield ``(block, metrics)`` once a block's last trajectory call is in: the
+    block's ``sim.metrics`` of numpy arrays ``[len(block), N, A]``, padding dropped."""
+    n_calls = len(pl.trajectory_calls)
+    calls = [c._replace(tag=(b, t)) for b in blocks for t, c in enumerate(pl.trajectory_calls)]
+    out = None
+    for call, res in batching.dispatch(calls, step, ahead=ahead):
+        block, t = call.tag
+        res = with_host_metrics(res, dt)
+        if np.any(res.short):
+            raise RuntimeError("a motion loop ran out of iterations: SimStatic's bounds are too small for these inputs")
+        real = jax.tree_util.tree_map(lambda x, k=block.count: x[:k], res.metrics)  # [len(block), E, per_env, A]
+        out = batching.scatter(out, call, real, pl.n, axis=1)
+        if t == n_calls - 1:
+            yield block, out
+            out = None
+
+
 def run_group(
     protocols: Sequence,
     world,
@@ -142,12 +162,11 @@ def run_group(
     static = fitted_static(base._replace(sim=sim), world, trajectories)
     pol = policies_mod.lookup(approaches)
     pl = place(len(protocols), world, trajectories, seed, static.dt, chunk, devices)
-    n, sub, traj_calls, placed = pl.n, pl.sub, pl.trajectory_calls, pl.placed
+    sub, traj_calls, placed = pl.sub, pl.trajectory_calls, pl.placed
     if pl.mesh.size > 1:
         params, sim, model, sub = devices_mod.replicate((params, sim, model, sub), pl.mesh)
     blocks = [b for b in pl.blocks if skip is None or not all(skip(int(i)) for i in b.items)]
     # one call per (block, trajectory call), in block order; the tag names both
-    calls = [c._replace(tag=(b, t)) for b in blocks for t, c in enumerate(traj_calls)]
     taken = {}  # the settings of the block in flight (gathered once per block)
 
     def step(call, _):
@@ -158,18 +177,9 @@ def run_group(
         p_blk, s_blk = taken["block"]
         return simulate_grid(p_blk, s_blk, model, sub, placed[t], static=static, policies=pol, dynamics=dynamics)
 
-    out = None  # per block: metrics [len(block), N, A]
     # one block in flight while the previous one is collected and written
-    for call, res in batching.dispatch(calls, step, ahead=len(traj_calls)):
-        block, t = call.tag
-        res = with_host_metrics(res, static.dt)
-        if np.any(res.short):
-            raise RuntimeError("a motion loop ran out of iterations: SimStatic's bounds are too small for these inputs")
-        real = jax.tree_util.tree_map(lambda x, k=block.count: x[:k], res.metrics)  # [len(block), E, per_env, A]
-        out = batching.scatter(out, call, real, n, axis=1)
-        if t == len(traj_calls) - 1:
-            yield [int(i) for i in block.items], {m: getattr(out, m) for m in METRICS}
-            out = None
+    for block, out in run_blocks(pl, blocks, step, static.dt, ahead=len(traj_calls)):
+        yield [int(i) for i in block.items], {m: getattr(out, m) for m in METRICS}
 
 
 class Sweep(NamedTuple):
@@ -276,4 +286,4 @@ def run_sweep(
     return Sweep(rec, table, simulated, len(resume.done), files)
 
 
-__all__ = ["DEFAULT_CHUNK", "Layout", "Placement", "Sweep", "layout", "place", "run_group", "run_sweep", "simulate_grid", "stack"]
+__all__ = ["DEFAULT_CHUNK", "Layout", "Placement", "Sweep", "layout", "place", "run_blocks", "run_group", "run_sweep", "simulate_grid", "stack"]

@@ -25,15 +25,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxplace.base import batching
 from jaxplace.base import devices as devices_mod
 from jaxplace.core.next_object import NextObject
 from jaxplace.core.params import Params
 from jaxplace.core.planner import Model
-from jaxplace.evaluation.sweep.run import place
+from jaxplace.evaluation.sweep.run import place, run_blocks
 from jaxplace.evaluation.tune.space import TUNED
 from jaxplace.sim import policies as policies_mod
-from jaxplace.sim.driver import fitted_static, with_host_metrics
+from jaxplace.sim.driver import fitted_static
 from jaxplace.sim.dynamics import KINEMATIC, Dynamics
 from jaxplace.sim.loop import simulate_worlds
 from jaxplace.sim.settings import Protocol
@@ -97,33 +96,26 @@ def population_metrics(
     sim = protocol.sim.as_arrays()
     pol = policies_mod.lookup(tuple(approaches))
     pl = place(n_cand, world, trajectories, seed, static.dt, chunk, devices)
-    n, sub, traj_calls, placed = pl.n, pl.sub, pl.trajectory_calls, pl.placed
+    sub, placed = pl.sub, pl.placed
     if pl.mesh.size > 1:
         sim, model, sub = devices_mod.replicate((sim, model, sub), pl.mesh)
-    calls = [c._replace(tag=(b, t)) for b in pl.blocks for t, c in enumerate(traj_calls)]
+    taken = {}  # the candidates of the block in flight (gathered once per block)
 
     def step(call, _):
         block, t = call.tag
-        take = jnp.asarray(block.index)
-        pick = lambda x: None if x is None else x[take]  # noqa: E731
-        p_blk = jax.tree_util.tree_map(lambda x: x[take], params)
-        return simulate_population(
-            p_blk, eps_d[take], pick(res), sim, model, sub, placed[t], static=static, policies=pol, dynamics=dynamics
-        )
+        if t == 0:
+            take = jnp.asarray(block.index)
+            taken["block"] = (
+                jax.tree_util.tree_map(lambda x: x[take], params), eps_d[take], None if res is None else res[take]
+            )
+        p_blk, e_blk, r_blk = taken["block"]
+        return simulate_population(p_blk, e_blk, r_blk, sim, model, sub, placed[t], static=static, policies=pol, dynamics=dynamics)
 
-    full = block_out = None  # metrics [P, N, A]; those of the block in flight [len(block), N, A]
-    for call, r in batching.dispatch(calls, step, ahead=1):
-        block, t = call.tag
-        r = with_host_metrics(r, static.dt)
-        if np.any(r.short):
-            raise RuntimeError("a motion loop ran out of iterations: SimStatic's bounds are too small for these inputs")
-        real = jax.tree_util.tree_map(lambda x, k=block.count: x[:k], r.metrics)  # [len(block), E, per_env, A]
-        block_out = batching.scatter(block_out, call, real, n, axis=1)
-        if t == len(traj_calls) - 1:
-            if full is None:
-                full = jax.tree_util.tree_map(lambda x: np.empty((n_cand,) + x.shape[1:], x.dtype), block_out)
-            jax.tree_util.tree_map(lambda o, x, i=block.items: o.__setitem__(i, x), full, block_out)
-            block_out = None
+    full = None  # metrics [P, N, A]
+    for block, out in run_blocks(pl, pl.blocks, step, static.dt, ahead=1):
+        if full is None:
+            full = jax.tree_util.tree_map(lambda x: np.empty((n_cand,) + x.shape[1:], x.dtype), out)
+        jax.tree_util.tree_map(lambda o, x, i=block.items: o.__setitem__(i, x), full, out)
     return full
 
 

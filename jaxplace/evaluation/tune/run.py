@@ -268,7 +268,7 @@ def fit_method(method: str, config: TuneConfig, data: TuneData, st: TuneStreams,
     def loss(z, i):
         value = objective(with_next(decode(z), z, model), i, kind=kind, n_max=n_max).loss
         if "residual" in z:  # drawn towards the counted model
-            value = value + config.next_penalty * jnp.mean((z["residual"] - model.residual) ** 2)
+            value = value + config.next_penalty * predict.penalty_distance({"residual": z["residual"]}, {"residual": model.residual})
         return value
 
     return fit(loss, st.inputs["train"], st.inputs["validation"], z0, config.fit, progress, **kw)
